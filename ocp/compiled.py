@@ -1,0 +1,150 @@
+"""Validation of an ``OCP`` and its translation into CasADi functions."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .problem import OCP, CompiledOCP, FreeTime
+
+
+def _function(name: str, args: list[ca.SX], arg_names: list[str], expr: ca.SX) -> ca.Function:
+    """Build ``name(args) -> expr``, naming undeclared symbols instead of a CasADi trace."""
+    declared = {s.name() for a in args for s in ca.symvar(a)}
+    free = [s.name() for s in ca.symvar(expr) if s.name() not in declared]
+    if free:
+        raise ValueError(
+            f"{name} uses symbols that the OCP did not declare (or may not use there): {free}; "
+            f"{name} may depend on {arg_names}"
+        )
+    return ca.Function(name, args, [expr], arg_names, ["out"])
+
+
+def compile_ocp(ocp: OCP) -> CompiledOCP:
+    """Check the declaration is complete and consistent; return its functions.
+
+    Raises ``ValueError`` naming the problem: no states, no dynamics, shapes, free symbols,
+    a missing horizon, an initial state outside the state bounds.
+    """
+    if not ocp.states:
+        raise ValueError(f"OCP {ocp.name!r} declares no states: use ocp.state(...)")
+    if ocp.f is None:
+        raise ValueError(f"OCP {ocp.name!r} has no dynamics: call ocp.dynamics(f)")
+    if ocp.f.numel() != ocp.nx:
+        raise ValueError(
+            f"dynamics have {ocp.f.numel()} entries but the OCP declares {ocp.nx} states"
+        )
+    if ocp.time is None:
+        raise ValueError(
+            f"OCP {ocp.name!r} has no horizon: call ocp.horizon(T) or ocp.free_time(lb, ub)"
+        )
+    x, u, p, t, r, T = ocp.x, ocp.u, ocp.p, ocp.t, ocp.r, ocp.T
+    stage_args, stage_names = [x, u, p, t, r], ["x", "u", "p", "t", "r"]
+    f = _function("dynamics", stage_args[:4] + [r], stage_names, ca.vec(ocp.f))
+    L = _function("running_cost", stage_args, stage_names, ocp.L)
+    E = _function("terminal_cost", [x, p, T, r], ["x", "p", "T", "r"], ocp.E)
+    path = ocp.path
+    h = _function(
+        "path_constraints",
+        stage_args,
+        stage_names,
+        ca.vertcat(*[c.expr for c in path]) if path else ca.SX(0, 1),
+    )
+    stack = np.concatenate
+
+    def rows(cs, attr):
+        if not cs:
+            return np.zeros(0)
+        return stack([np.broadcast_to(getattr(c, attr), c.expr.shape[0]) for c in cs])
+
+    e = _function(
+        "final_constraints",
+        [x, p, T],
+        ["x", "p", "T"],
+        ca.vertcat(*[c.expr for c in ocp.final]) if ocp.final else ca.SX(0, 1),
+    )
+    x_lb, x_ub = OCP._stack(ocp.states, "lb"), OCP._stack(ocp.states, "ub")
+    if ocp.x0 is not None:
+        out = np.flatnonzero((ocp.x0 < x_lb) | (ocp.x0 > x_ub))
+        if out.size:
+            i = int(out[0])
+            raise ValueError(
+                f"infeasible bounds: initial state x[{i}] = {ocp.x0[i]} outside "
+                f"[{x_lb[i]}, {x_ub[i]}]"
+            )
+    if isinstance(ocp.time, FreeTime) and ocp.signals:
+        raise ValueError(
+            "time-varying reference signals need a fixed horizon (their sample times would "
+            "depend on the free final time); write the reference as an expression of ocp.t"
+        )
+    u_lb, u_ub = OCP._stack(ocp.controls, "lb"), OCP._stack(ocp.controls, "ub")
+    u_guess = np.concatenate(
+        [v.guess if v.guess is not None else np.zeros(v.size) for v in ocp.controls]
+    ) if ocp.controls else np.zeros(0)
+    x_guess = None
+    if any(v.guess is not None for v in ocp.states):
+        x_guess = np.concatenate(
+            [v.guess if v.guess is not None else np.zeros(v.size) for v in ocp.states]
+        )
+    return CompiledOCP(
+        name=ocp.name,
+        nx=ocp.nx,
+        nu=ocp.nu,
+        np_=p.shape[0],
+        nr=r.shape[0],
+        f=f,
+        L=L,
+        E=E,
+        h=h,
+        h_lb=rows(path, "lb"),
+        h_ub=rows(path, "ub"),
+        h_soft=rows(path, "soft").astype(bool),
+        h_weight=rows(path, "weight").astype(float),
+        e=e,
+        e_lb=rows(ocp.final, "lb"),
+        e_ub=rows(ocp.final, "ub"),
+        x_lb=x_lb,
+        x_ub=x_ub,
+        u_lb=u_lb,
+        u_ub=u_ub,
+        x_scale=OCP._stack(ocp.states, "scale"),
+        u_scale=OCP._stack(ocp.controls, "scale"),
+        x_guess=x_guess,
+        u_guess=np.clip(u_guess, u_lb, u_ub),
+        x0=ocp.x0,
+        x0_parametric=ocp.x0_parametric,
+        x_final=_final_state_value(ocp),
+        t0=ocp.t0,
+        time=ocp.time,
+        parameter_values=dict(ocp.parameter_values),
+        parameter_names=[(v.name, v.size) for v in ocp.parameters],
+        signals=[ocp.signals[v.name] for v in ocp.references],
+        state_names=_element_names(ocp.states),
+        control_names=_element_names(ocp.controls),
+    )
+
+
+def _element_names(vs) -> list[str]:
+    return [v.name if v.size == 1 else f"{v.name}[{i}]" for v in vs for i in range(v.size)]
+
+
+def _final_state_value(ocp: OCP) -> np.ndarray | None:
+    """The fixed final state if the endpoint conditions pin every state (for guesses)."""
+    if not ocp.final:
+        return None
+    e = ca.vertcat(*[c.expr for c in ocp.final])
+    lb = np.concatenate([c.lb for c in ocp.final])
+    ub = np.concatenate([c.ub for c in ocp.final])
+    x = ocp.x
+    if e.numel() != ocp.nx or not np.array_equal(lb, ub):
+        return None
+    jac_expr = ca.jacobian(e, x)
+    if ca.depends_on(jac_expr, ca.vertcat(x, ocp.p, ocp.T)) or ca.depends_on(
+        e, ca.vertcat(ocp.p, ocp.T)
+    ):
+        return None
+    J = np.array(ca.evalf(jac_expr))
+    if abs(np.linalg.det(J)) < 1e-12:
+        return None
+    c = np.array(ca.evalf(ca.substitute(e, x, ca.DM.zeros(ocp.nx)))).ravel()
+    return np.linalg.solve(J, lb - c)

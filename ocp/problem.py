@@ -1,0 +1,378 @@
+"""The optimal control problem DSL.
+
+An ``OCP`` states the lecture's problem
+
+    minimise   E(x(T), p, T) + integral_{t0}^{t0+T} L(x, u, p, t, r(t)) dt
+    subject to x' = f(x, u, p, t),
+               lb_h <= h(x, u, p, t, r(t)) <= ub_h   (path constraints, h <= 0 by default),
+               x(t0) = x0 (fixed or a parameter set at solve time),
+               e(x(T), p, T) = 0 and final bounds,
+               T fixed or free in [T_lb, T_ub],
+
+with states, controls and parameters declared as named CasADi SX symbols. Time-varying
+references r(t) are symbols bound to signals; each transcription samples them on its own grid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .signals import Signal, as_signal
+
+ArrayLike = float | Sequence[float] | np.ndarray
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A declared vector of states, controls, parameters or references."""
+
+    name: str
+    symbol: ca.SX
+    lb: np.ndarray
+    ub: np.ndarray
+    scale: np.ndarray
+    guess: np.ndarray | None = None
+
+    @property
+    def size(self) -> int:
+        return self.symbol.shape[0]
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """``lb <= expr <= ub``; soft constraints get an exact L1 penalty ``weight * |violation|``."""
+
+    expr: ca.SX
+    lb: np.ndarray
+    ub: np.ndarray
+    soft: bool = False
+    weight: float = 1e3
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class FreeTime:
+    """A free final time T in [lb, ub] with an initial guess."""
+
+    lb: float
+    ub: float
+    guess: float
+
+
+def _as_expr(value, what: str) -> ca.SX:
+    """Turn a CasADi SX expression, a number, or a list of these into an SX column."""
+    if isinstance(value, ca.MX):
+        raise TypeError(
+            f"{what}: got a CasADi MX expression; build it from the SX symbols that "
+            "OCP.state/control/parameter return"
+        )
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise ValueError(f"{what}: empty list")
+        return ca.vertcat(*[_as_expr(v, what) for v in value])
+    if isinstance(value, (ca.SX, ca.DM)):
+        return ca.SX(value)
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return ca.SX(float(value))
+    if isinstance(value, np.ndarray) and value.dtype.kind in "fiu":
+        return ca.SX(ca.DM(value.astype(float)))
+    raise TypeError(
+        f"{what} must be a CasADi expression of the declared symbols, got {type(value).__name__}"
+    )
+
+
+def _as_vector(value: ArrayLike | None, n: int, default: float, what: str) -> np.ndarray:
+    """Broadcast a scalar or check a vector of length ``n``; reject NaN."""
+    if value is None:
+        return np.full(n, default, dtype=float)
+    arr = np.asarray(value, dtype=float).ravel()
+    if arr.size == 1:
+        arr = np.full(n, float(arr[0]))
+    if arr.size != n:
+        raise ValueError(f"{what}: expected {n} values, got {arr.size}")
+    if np.isnan(arr).any():
+        raise ValueError(f"{what}: contains NaN")
+    return arr
+
+
+def _check_bounds(lb: np.ndarray, ub: np.ndarray, what: str) -> None:
+    bad = np.flatnonzero(lb > ub)
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"infeasible bounds on {what}[{i}]: lb = {lb[i]} > ub = {ub[i]}")
+
+
+class OCP:
+    """An optimal control problem, declared symbol by symbol.
+
+    Example (minimum-effort double integrator)::
+
+        ocp = OCP("rest-to-rest")
+        x = ocp.state("x", 2)
+        u = ocp.control("u", 1, lb=-1, ub=1)
+        ocp.dynamics(ca.vertcat(x[1], u))
+        ocp.running_cost(u**2)
+        ocp.initial_state([1, 0])
+        ocp.final_state([0, 0])
+        ocp.horizon(2.0)
+    """
+
+    def __init__(self, name: str = "ocp") -> None:
+        self.name = name
+        self.t = ca.SX.sym("t")
+        self.T = ca.SX.sym("T")
+        self.states: list[Variable] = []
+        self.controls: list[Variable] = []
+        self.parameters: list[Variable] = []
+        self.parameter_values: dict[str, np.ndarray] = {}
+        self.references: list[Variable] = []
+        self.signals: dict[str, Signal] = {}
+        self.f: ca.SX | None = None
+        self.L: ca.SX = ca.SX(0)
+        self.E: ca.SX = ca.SX(0)
+        self.path: list[Constraint] = []
+        self.final: list[Constraint] = []
+        self.x0: np.ndarray | None = None
+        self.x0_parametric = False
+        self.t0 = 0.0
+        self.time: float | FreeTime | None = None
+
+    # -- declarations -------------------------------------------------------------------
+    def _declare(
+        self, kind: list[Variable], name: str, size: int, lb, ub, scale, guess
+    ) -> ca.SX:
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"variable name must be an identifier, got {name!r}")
+        taken = {v.name for v in self.states + self.controls + self.parameters + self.references}
+        if name in taken:
+            raise ValueError(f"a variable named {name!r} is already declared")
+        if not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"{name}: size must be a positive integer, got {size!r}")
+        lb_a = _as_vector(lb, size, -np.inf, f"{name} lower bound")
+        ub_a = _as_vector(ub, size, np.inf, f"{name} upper bound")
+        _check_bounds(lb_a, ub_a, name)
+        sc = _as_vector(scale, size, 1.0, f"{name} scale")
+        if (sc <= 0).any():
+            raise ValueError(f"{name}: scales must be positive")
+        g = None if guess is None else _as_vector(guess, size, 0.0, f"{name} guess")
+        sym = ca.SX.sym(name, size)
+        kind.append(Variable(name, sym, lb_a, ub_a, sc, g))
+        return sym
+
+    def state(self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None) -> ca.SX:
+        """Declare a state vector with simple bounds ``lb <= x <= ub`` and nominal ``scale``."""
+        return self._declare(self.states, name, size, lb, ub, scale, guess)
+
+    def control(
+        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None
+    ) -> ca.SX:
+        """Declare a control vector with simple bounds and nominal scale."""
+        return self._declare(self.controls, name, size, lb, ub, scale, guess)
+
+    def parameter(self, name: str, size: int = 1, value: ArrayLike | None = None) -> ca.SX:
+        """Declare a parameter; its ``value`` may be given now or at solve time."""
+        sym = self._declare(self.parameters, name, size, None, None, None, None)
+        if value is not None:
+            self.parameter_values[name] = _as_vector(value, size, 0.0, f"parameter {name}")
+        return sym
+
+    def reference(self, name: str, signal, size: int | None = None) -> ca.SX:
+        """Declare a time-varying reference r(t) bound to ``signal``.
+
+        ``signal`` is a function of time returning an array, or a sampled trajectory
+        ``(times, values)`` (linearly interpolated), or a ``Signal``. Backends sample it at
+        every time where they evaluate costs or constraints, including the terminal node.
+        """
+        sig = as_signal(signal, size)
+        sym = self._declare(self.references, name, sig.size, None, None, None, None)
+        self.signals[name] = sig
+        return sym
+
+    # -- problem functions ---------------------------------------------------------------
+    def dynamics(self, f) -> None:
+        """Set the dynamics x' = f(x, u, p, t)."""
+        self.f = _as_expr(f, "dynamics")
+
+    def running_cost(self, L) -> None:
+        """Add L(x, u, p, t, r) to the integrand of the cost."""
+        self.L = self.L + self._scalar(L, "running cost")
+
+    def terminal_cost(self, E) -> None:
+        """Add E(x(T), p, T, r(T)) to the cost (use ``ocp.T`` for minimum time)."""
+        self.E = self.E + self._scalar(E, "terminal cost")
+
+    def minimize_time(self, lb: float = 1e-3, ub: float = 1e3, guess: float = 1.0) -> None:
+        """Minimum-time problem: free final time and J = T."""
+        self.free_time(lb, ub, guess)
+        self.terminal_cost(self.T)
+
+    @staticmethod
+    def _scalar(value, what: str) -> ca.SX:
+        e = _as_expr(value, what)
+        if e.numel() != 1:
+            raise ValueError(f"{what} must be scalar, got shape {e.shape}")
+        return e
+
+    def path_constraint(
+        self, h, lb=None, ub=0.0, soft: bool = False, weight: float = 1e3, name: str = ""
+    ) -> None:
+        """Add the path constraint ``lb <= h(x, u, p, t, r) <= ub`` (default ``h <= 0``).
+
+        A soft constraint is relaxed by slacks s >= 0 with the exact L1 penalty weight * s.
+        """
+        e = _as_expr(h, "path constraint")
+        n = e.numel()
+        lo = _as_vector(lb, n, -np.inf, "path constraint lb")
+        hi = _as_vector(ub, n, np.inf, "path constraint ub")
+        _check_bounds(lo, hi, f"path constraint {name or len(self.path)}")
+        self.path.append(Constraint(ca.vec(e), lo, hi, soft, float(weight), name))
+
+    def initial_state(self, value: ArrayLike | None = None) -> None:
+        """Fix x(t0) = value, or (value None) make x0 a parameter given at solve time."""
+        if value is None:
+            self.x0, self.x0_parametric = None, True
+        else:
+            self.x0 = _as_vector(value, self.nx, 0.0, "initial state")
+            self.x0_parametric = False
+
+    def final_constraint(self, e, lb=0.0, ub=0.0) -> None:
+        """Add the endpoint condition ``lb <= e(x(T), p, T) <= ub`` (default e = 0)."""
+        ex = _as_expr(e, "final constraint")
+        n = ex.numel()
+        lo = _as_vector(lb, n, -np.inf, "final constraint lb")
+        hi = _as_vector(ub, n, np.inf, "final constraint ub")
+        _check_bounds(lo, hi, "final constraint")
+        self.final.append(Constraint(ca.vec(ex), lo, hi))
+
+    def final_state(self, value: ArrayLike) -> None:
+        """Endpoint condition x(T) = value."""
+        self.final_constraint(self.x - _as_vector(value, self.nx, 0.0, "final state"))
+
+    def horizon(self, T: float) -> None:
+        """A fixed horizon of ``T`` seconds."""
+        if not np.isfinite(T) or T <= 0:
+            raise ValueError(f"horizon must be a positive finite time, got {T}")
+        self.time = float(T)
+
+    def free_time(self, lb: float, ub: float, guess: float | None = None) -> None:
+        """A free final time T with ``lb <= T <= ub``."""
+        if not 0 < lb <= ub:
+            raise ValueError(f"free time bounds must satisfy 0 < lb <= ub, got [{lb}, {ub}]")
+        g = float(np.sqrt(lb * ub) if not np.isfinite(ub) else 0.5 * (lb + ub))
+        g = g if guess is None else float(guess)
+        if not lb <= g <= ub:
+            raise ValueError(f"free time guess {g} outside its bounds [{lb}, {ub}]")
+        self.time = FreeTime(float(lb), float(ub), g)
+
+    # -- stacked views -------------------------------------------------------------------
+    @staticmethod
+    def _stack(vs: list[Variable], attr: str) -> np.ndarray:
+        return np.concatenate([getattr(v, attr) for v in vs]) if vs else np.zeros(0)
+
+    @property
+    def x(self) -> ca.SX:
+        return ca.vertcat(*[v.symbol for v in self.states]) if self.states else ca.SX(0, 1)
+
+    @property
+    def u(self) -> ca.SX:
+        return ca.vertcat(*[v.symbol for v in self.controls]) if self.controls else ca.SX(0, 1)
+
+    @property
+    def p(self) -> ca.SX:
+        syms = [v.symbol for v in self.parameters]
+        return ca.vertcat(*syms) if syms else ca.SX(0, 1)
+
+    @property
+    def r(self) -> ca.SX:
+        syms = [v.symbol for v in self.references]
+        return ca.vertcat(*syms) if syms else ca.SX(0, 1)
+
+    @property
+    def nx(self) -> int:
+        return sum(v.size for v in self.states)
+
+    @property
+    def nu(self) -> int:
+        return sum(v.size for v in self.controls)
+
+    @property
+    def free_final_time(self) -> bool:
+        return isinstance(self.time, FreeTime)
+
+    def compile(self) -> CompiledOCP:
+        """Validate the declaration and return its CasADi functions."""
+        from .compiled import compile_ocp
+
+        return compile_ocp(self)
+
+
+@dataclass
+class CompiledOCP:
+    """An OCP as CasADi functions with a common signature, ready for a transcription.
+
+    f(x, u, p, t, r) -> x';  L(x, u, p, t, r);  E(x, p, T, r);
+    h(x, u, p, t, r) with bounds [h_lb, h_ub] (soft rows flagged);  e(x, p, T) with bounds.
+    """
+
+    name: str
+    nx: int
+    nu: int
+    np_: int
+    nr: int
+    f: ca.Function
+    L: ca.Function
+    E: ca.Function
+    h: ca.Function
+    h_lb: np.ndarray
+    h_ub: np.ndarray
+    h_soft: np.ndarray
+    h_weight: np.ndarray
+    e: ca.Function
+    e_lb: np.ndarray
+    e_ub: np.ndarray
+    x_lb: np.ndarray
+    x_ub: np.ndarray
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    x_scale: np.ndarray
+    u_scale: np.ndarray
+    x_guess: np.ndarray | None
+    u_guess: np.ndarray
+    x0: np.ndarray | None
+    x0_parametric: bool
+    x_final: np.ndarray | None
+    t0: float
+    time: float | FreeTime
+    parameter_values: dict[str, np.ndarray]
+    parameter_names: list[tuple[str, int]]
+    signals: list[Signal]
+    state_names: list[str] = field(default_factory=list)
+    control_names: list[str] = field(default_factory=list)
+
+    @property
+    def free_final_time(self) -> bool:
+        return isinstance(self.time, FreeTime)
+
+    def parameter_vector(self, params: dict[str, ArrayLike] | None = None) -> np.ndarray:
+        """Assemble the numeric parameter vector from declared values and overrides."""
+        values = {**self.parameter_values, **(params or {})}
+        unknown = set(values) - {n for n, _ in self.parameter_names}
+        if unknown:
+            raise ValueError(f"unknown parameters: {sorted(unknown)}")
+        out = []
+        for name, size in self.parameter_names:
+            if name not in values:
+                raise ValueError(f"parameter {name!r} has no value: pass params={{{name!r}: ...}}")
+            out.append(_as_vector(values[name], size, 0.0, f"parameter {name}"))
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def reference_samples(self, times: np.ndarray) -> np.ndarray:
+        """All references stacked, sampled at ``times``: shape (len(times), nr)."""
+        if not self.signals:
+            return np.zeros((len(times), 0))
+        return np.hstack([s(times) for s in self.signals])
+

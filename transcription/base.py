@@ -1,0 +1,349 @@
+"""The transcription interface: an OCP and a time grid become a stage-ordered NLP.
+
+A backend subclasses ``Transcription`` and implements ``build(ctx)``, using the ``Context``
+for everything the backends share: time and the free final time, the parameter vector,
+reference samples, bounds, scaled variables, path constraints (hard or soft), the terminal
+cost and endpoint conditions. Registering a name makes it selectable by that name.
+"""
+
+from __future__ import annotations
+
+import copy
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from ocp.problem import OCP, CompiledOCP, FreeTime
+
+from .nlp import NLP, NLPBuilder, shift_matrix
+
+METHODS: dict[str, type[Transcription]] = {}
+
+
+def register(name: str) -> Callable[[type[Transcription]], type[Transcription]]:
+    """Class decorator: make a backend selectable as ``method=name``."""
+
+    def deco(cls: type[Transcription]) -> type[Transcription]:
+        if name in METHODS and METHODS[name] is not cls:
+            raise ValueError(f"a transcription named {name!r} is already registered")
+        METHODS[name] = cls
+        cls.name = name
+        return cls
+
+    return deco
+
+
+def get_method(method: str | Transcription | type[Transcription], **options) -> Transcription:
+    """Resolve a name, class or instance (as solve_ivp's ``method``) into an instance."""
+    if isinstance(method, Transcription):
+        return method.replace(**options) if options else method
+    if isinstance(method, type) and issubclass(method, Transcription):
+        return method(**options)
+    if isinstance(method, str):
+        if method not in METHODS:
+            raise ValueError(f"unknown transcription {method!r}; choose from {sorted(METHODS)}")
+        return METHODS[method](**options)
+    raise TypeError(f"method must be a name, a Transcription class or instance, got {method!r}")
+
+
+class Transcription(ABC):
+    """Maps an OCP on a grid of N intervals to an NLP.
+
+    ``grid`` optionally gives the normalised breakpoints 0 = tau_0 < ... < tau_N = 1 of a
+    non-uniform grid; interval k then spans [t0 + T tau_k, t0 + T tau_{k+1}].
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, N: int = 50, grid: Sequence[float] | None = None) -> None:
+        if grid is not None:
+            g = np.asarray(grid, dtype=float)
+            if g.ndim != 1 or g.size < 2 or g[0] != 0 or g[-1] != 1 or np.any(np.diff(g) <= 0):
+                raise ValueError("grid must increase strictly from 0 to 1")
+            N = g.size - 1
+        if not isinstance(N, (int, np.integer)) or N < 1:
+            raise ValueError(f"N must be a positive integer, got {N!r}")
+        self.N = int(N)
+        self._grid = None if grid is None else np.asarray(grid, dtype=float)
+
+    @property
+    def grid(self) -> np.ndarray:
+        return np.linspace(0.0, 1.0, self.N + 1) if self._grid is None else self._grid
+
+    def replace(self, **options) -> Transcription:
+        """A copy with some options changed (``N=...`` drops a custom grid)."""
+        new = copy.copy(self)
+        if "N" in options:
+            new._grid = None
+        for k, v in options.items():
+            if not hasattr(new, k):
+                raise TypeError(f"{type(self).__name__} has no option {k!r}")
+            setattr(new, k, v)
+        new.__init__(**{k: getattr(new, k) for k in new._options()})
+        return new
+
+    def _options(self) -> list[str]:
+        import inspect
+
+        return [p for p in inspect.signature(type(self).__init__).parameters if p != "self"]
+
+    def __repr__(self) -> str:
+        opts = ", ".join(f"{k}={getattr(self, k)!r}" for k in self._options() if k != "grid")
+        return f"{type(self).__name__}({opts})"
+
+    def transcribe(self, ocp: OCP | CompiledOCP) -> NLP:
+        """Build the NLP of ``ocp`` on this transcription's grid."""
+        prob = ocp.compile() if isinstance(ocp, OCP) else ocp
+        ctx = Context(prob, self.grid)
+        self.build(ctx)
+        return ctx.finish(self)
+
+    @abstractmethod
+    def build(self, ctx: Context) -> None:
+        """Append the stages' variables and constraints and the cost to ``ctx``."""
+
+    def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
+        """u at normalised horizon time ``tau`` (default: held from the interval start)."""
+        U = ca.horzcat(*ctx.node_u)
+        inner = ca.DM(ctx.grid[1:-1])
+        return ca.vertcat(*[ca.pw_const(tau, inner, U[i, :].T) for i in range(U.shape[0])])
+
+    def coefficient_shift(self, ctx: Context) -> sp.csr_matrix | None:
+        """The warm-start shift of backend-specific ('coef') variables, if any."""
+        return None
+
+
+class Context:
+    """Shared building blocks for a transcription of one compiled OCP."""
+
+    def __init__(self, prob: CompiledOCP, grid: np.ndarray) -> None:
+        self.prob = prob
+        self.grid = grid
+        self.N = len(grid) - 1
+        self.b = NLPBuilder()
+        self.t0 = ca.SX.sym("t0")
+        self.x0 = ca.SX.sym("x0", prob.nx) if prob.x0_parametric else ca.DM(
+            prob.x0 if prob.x0 is not None else np.zeros(prob.nx)
+        )
+        self.p = ca.SX.sym("p", prob.np_)
+        self._refs: dict[float, ca.SX] = {}
+        self.T: ca.SX | float
+        self.T_index: int | None = None
+        self.T_scale = 1.0
+        self.node_x: list[ca.SX] = []
+        self.node_u: list[ca.SX] = []
+        self.fine_points: list[tuple[float, ca.SX, ca.SX]] = []
+        self.coefficients: list[ca.SX] = []
+        self._started = False
+        self._u_rows = self._rows_depending_on_u()
+
+    # -- time, parameters, references ------------------------------------------------------
+    def stage(self) -> None:
+        """Open the next stage; the first one holds the free final time, if any."""
+        self.b.stage()
+        if not self._started:
+            self._started = True
+            tm = self.prob.time
+            if isinstance(tm, FreeTime):
+                self.T_index = self.b.nw
+                self.T_scale = max(abs(tm.guess), 1e-3)
+                self.T = self.b.variable(
+                    "T", 1, tm.lb, tm.ub, self.T_scale, "T", 0.0, tm.guess
+                )
+            else:
+                self.T = float(tm)
+
+    def h(self, k: int):
+        """Length of interval k: h_k = T (tau_{k+1} - tau_k)."""
+        return self.T * float(self.grid[k + 1] - self.grid[k])
+
+    def tau(self, k: int, s: float) -> float:
+        """Normalised horizon time of the point s in [0, 1] of interval k."""
+        if k == self.N:
+            return 1.0
+        return float(self.grid[k] + s * (self.grid[k + 1] - self.grid[k]))
+
+    def time(self, tau: float):
+        """t = t0 + T tau."""
+        return self.t0 + self.T * tau
+
+    def reference(self, tau: float) -> ca.SX:
+        """The reference r(t0 + T tau) as a parameter sampled at solve time."""
+        key = round(float(tau), 12)
+        if key not in self._refs:
+            self._refs[key] = ca.SX.sym(f"r_{len(self._refs)}", self.prob.nr)
+        return self._refs[key]
+
+    # -- variables -------------------------------------------------------------------------
+    def state(self, tau: float, free: bool = False, defer: bool = False) -> ca.SX:
+        """A state variable at tau with the state bounds (none when ``free``); ``defer``
+        places it at the start of the next stage."""
+        pr = self.prob
+        lb, ub = (-np.inf, np.inf) if free else (pr.x_lb, pr.x_ub)
+        return self.b.variable("x", pr.nx, lb, ub, pr.x_scale, "x", tau, defer=defer)
+
+    def control(self, tau: float) -> ca.SX:
+        """A control variable at tau with the control bounds and guess."""
+        pr = self.prob
+        return self.b.variable(
+            "u", pr.nu, pr.u_lb, pr.u_ub, pr.u_scale, "u", tau, guess=pr.u_guess
+        )
+
+    def initial_condition(self, x: ca.SX) -> None:
+        """x(t0) = x0 (fixed or parametric); nothing if the initial state is free."""
+        if self.prob.x0 is not None or self.prob.x0_parametric:
+            self.b.constraint((x - self.x0) / ca.DM(self.prob.x_scale), 0, 0, "x0", 0.0)
+
+    def gap(self, x_next: ca.SX, x_end: ca.SX, tau: float) -> None:
+        """Continuity x_{k+1} - x(t_{k+1}^-) = 0, scaled by the state scale."""
+        self.b.constraint((x_next - x_end) / ca.DM(self.prob.x_scale), 0, 0, "gap", tau)
+
+    def state_bounds(self, x: ca.SX, tau: float) -> None:
+        """The state bounds as constraints (for states that are not NLP variables)."""
+        pr = self.prob
+        finite = np.flatnonzero(np.isfinite(pr.x_lb) | np.isfinite(pr.x_ub))
+        if finite.size:
+            sc = pr.x_scale[finite]
+            self.b.constraint(
+                x[finite.tolist()] / ca.DM(sc), pr.x_lb[finite] / sc, pr.x_ub[finite] / sc,
+                "xb", tau,
+            )
+
+    def node(self, x: ca.SX, u: ca.SX | None) -> None:
+        """Record a node state (and the control of the interval it starts)."""
+        self.node_x.append(x)
+        if u is not None:
+            self.node_u.append(u)
+
+    def fine(self, tau: float, x: ca.SX, u: ca.SX) -> None:
+        """Record a point of the dense trajectory."""
+        self.fine_points.append((tau, x, u))
+
+    # -- problem functions at a point --------------------------------------------------------
+    def rhs(self, k: int, u_at: Callable[[float], ca.SX]) -> Callable:
+        """F(x, s) = [f; L] at the point s of interval k, with u = u_at(s)."""
+        pr = self.prob
+
+        def F(x: ca.SX, s: float) -> tuple[ca.SX, ca.SX]:
+            tau = self.tau(k, s)
+            t, r, u = self.time(tau), self.reference(tau), u_at(s)
+            return pr.f(x, u, self.p, t, r), pr.L(x, u, self.p, t, r)
+
+        return F
+
+    def dynamics(self, x: ca.SX, u: ca.SX, tau: float) -> ca.SX:
+        return self.prob.f(x, u, self.p, self.time(tau), self.reference(tau))
+
+    def running_cost(self, x: ca.SX, u: ca.SX, tau: float) -> ca.SX:
+        return self.prob.L(x, u, self.p, self.time(tau), self.reference(tau))
+
+    def add_cost(self, J: ca.SX) -> None:
+        self.b.cost = self.b.cost + J
+
+    def _rows_depending_on_u(self) -> np.ndarray:
+        """Path-constraint rows that involve u (the only ones imposed at the first node)."""
+        h = self.prob.h
+        if h.numel_out(0) == 0:
+            return np.zeros(0, dtype=bool)
+        sx = h.sx_in()
+        out = h(*sx)
+        return np.array([ca.depends_on(out[i], sx[1]) for i in range(out.shape[0])], dtype=bool)
+
+    def path(self, x: ca.SX, u: ca.SX, tau: float, first: bool = False) -> None:
+        """Impose lb <= h(x, u, p, t, r) <= ub at tau; soft rows get slacks s >= 0 with
+        lb - s <= h <= ub + s and the exact L1 penalty weight * s in the cost."""
+        pr = self.prob
+        if pr.h.numel_out(0) == 0:
+            return
+        hv = pr.h(x, u, self.p, self.time(tau), self.reference(tau))
+        keep = self._u_rows if first else np.ones(pr.h_lb.size, dtype=bool)
+        hard = np.flatnonzero(keep & ~pr.h_soft)
+        soft = np.flatnonzero(keep & pr.h_soft)
+        if hard.size:
+            self.b.constraint(hv[hard.tolist()], pr.h_lb[hard], pr.h_ub[hard], "h", tau)
+        if soft.size:
+            s = self.b.variable("s", soft.size, 0.0, np.inf, 1.0, "slack", tau)
+            hs = hv[soft.tolist()]
+            self.b.constraint(hs + s, pr.h_lb[soft], np.inf, "hs_lo", tau)
+            self.b.constraint(hs - s, -np.inf, pr.h_ub[soft], "hs_hi", tau)
+            self.add_cost(ca.dot(ca.DM(pr.h_weight[soft]), s))
+
+    def terminal_stage(self, xN: ca.SX, u_last: ca.SX) -> None:
+        """The last stage: node N with its path constraints, terminal cost and conditions."""
+        self.stage()
+        self.node(xN, None)
+        self.fine(1.0, xN, u_last)
+        self.path(xN, u_last, 1.0)
+        self.terminal(xN)
+
+    def terminal(self, xN: ca.SX) -> None:
+        """Terminal cost E(x_N, p, T, r(T)) and endpoint conditions e(x_N, p, T)."""
+        pr = self.prob
+        self.add_cost(pr.E(xN, self.p, self.T, self.reference(1.0)))
+        if pr.e.numel_out(0):
+            self.b.constraint(pr.e(xN, self.p, self.T), pr.e_lb, pr.e_ub, "e", 1.0)
+
+    # -- assembly --------------------------------------------------------------------------
+    def finish(self, method: Transcription) -> NLP:
+        pr, b = self.prob, self.b
+        w, lbw, ubw, w0, g, lbg, ubg = b.finish()
+        taus = np.array(sorted(self._refs))
+        refs = [self._refs[t] for t in taus]
+        parts = {"t0": self.t0}
+        if pr.x0_parametric:
+            parts["x0"] = self.x0
+        parts["p"] = self.p
+        parts["r"] = ca.vertcat(*refs) if refs else ca.SX(0, 1)
+        slices, i = {}, 0
+        for name, sym in parts.items():
+            slices[name] = slice(i, i + sym.shape[0])
+            i += sym.shape[0]
+        P = ca.vertcat(*parts.values())
+        T = self.T
+        t_nodes = self.t0 + T * ca.DM(self.grid)
+        if len(self.node_u) != self.N or len(self.node_x) != self.N + 1:
+            raise RuntimeError(
+                f"{type(method).__name__} recorded {len(self.node_x)} nodes and "
+                f"{len(self.node_u)} controls for N = {self.N}"
+            )
+        trajectory = ca.Function(
+            "trajectory",
+            [w, P],
+            [t_nodes, ca.horzcat(*self.node_x), ca.horzcat(*self.node_u)],
+            ["w", "p"],
+            ["t", "x", "u"],
+        )
+        pts = sorted(self.fine_points, key=lambda q: q[0])
+        fine = ca.Function(
+            "fine",
+            [w, P],
+            [
+                self.t0 + T * ca.DM([q[0] for q in pts]),
+                ca.horzcat(*[q[1] for q in pts]),
+                ca.horzcat(*[q[2] for q in pts]),
+            ],
+            ["w", "p"],
+            ["t", "x", "u"],
+        )
+        tau = ca.SX.sym("tau")
+        control = ca.Function("control", [w, P, tau], [method.control_expression(self, tau)])
+        dtau = float(self.grid[1] - self.grid[0])
+        plain = [s for s in b.w_slots if s.kind != "coef"]
+        S_w = shift_matrix(plain, w.shape[0], dtau)
+        S_coef = method.coefficient_shift(self)
+        if S_coef is not None:
+            S_w = S_w + S_coef
+        nlp = NLP(
+            w=w, lbw=lbw, ubw=ubw, w0=w0, f=b.cost, g=g, lbg=lbg, ubg=ubg, p=P,
+            param_slices=slices, reference_taus=taus, stages=b.stages,
+            w_slots=b.w_slots, g_slots=b.g_slots,
+            x_scale=pr.x_scale, u_scale=pr.u_scale,
+            trajectory=trajectory, fine=fine, control=control, method=method, prob=pr,
+            shift_w=S_w.tocsr(), shift_g=shift_matrix(b.g_slots, g.shape[0], dtau),
+            T_index=self.T_index, T_scale=self.T_scale,
+        )
+        return nlp

@@ -1,0 +1,180 @@
+"""Parametric controls integrated by Runge-Kutta: the lecture's MPC transcription.
+
+The control is a finite-dimensional family u(t; alpha): on each of k segments a polynomial
+of order n in a well-conditioned basis of the local time sigma in [0, 1],
+
+    u(sigma) = sum_{i=0..n} alpha_{j,i} b_i(sigma),
+    Bernstein  b_i = binom(n, i) sigma^i (1 - sigma)^(n - i)   (bounds on alpha bound u),
+    Chebyshev  b_i = T_i(2 sigma - 1)                           (bounds imposed pointwise),
+
+and the trajectory x(t; alpha) comes from integrating x' = f(x, u(t; alpha), p, t) from x0
+over the N intervals of the grid (single shooting). Order 0 is piecewise constant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from math import comb
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from .base import Context, Transcription, register
+from .integrators import RungeKutta, as_integrator
+
+
+def basis_values(sigma, order: int, basis: str):
+    """[b_0(sigma), ..., b_n(sigma)] for a number, array or SX sigma."""
+    if basis == "bernstein":
+        return [comb(order, i) * sigma**i * (1 - sigma) ** (order - i) for i in range(order + 1)]
+    x = 2 * sigma - 1
+    T = [1 + 0 * x, x]
+    for _ in range(2, order + 1):
+        T.append(2 * x * T[-1] - T[-2])
+    return T[: order + 1]
+
+
+@register("polynomial")
+class PolynomialControl(Transcription):
+    """Controls as polynomials of ``order`` on ``segments`` pieces, states by RK integration.
+
+    ``N`` is the number of integration intervals and must be a multiple of ``segments``.
+    """
+
+    def __init__(
+        self,
+        N: int = 50,
+        grid: Sequence[float] | None = None,
+        order: int = 3,
+        segments: int = 1,
+        basis: str = "bernstein",
+        integrator: RungeKutta | str = "rk4",
+        substeps: int = 1,
+    ) -> None:
+        super().__init__(N, grid)
+        if basis not in ("bernstein", "chebyshev"):
+            raise ValueError(f"basis must be 'bernstein' or 'chebyshev', got {basis!r}")
+        if not isinstance(order, (int, np.integer)) or order < 0:
+            raise ValueError(f"polynomial order must be a non-negative integer, got {order!r}")
+        if not isinstance(segments, (int, np.integer)) or segments < 1:
+            raise ValueError(f"segments must be a positive integer, got {segments!r}")
+        if self.N % segments:
+            raise ValueError(
+                f"N = {self.N} integration intervals must be a multiple of segments = {segments}"
+            )
+        self.order = int(order)
+        self.segments = int(segments)
+        self.basis = basis
+        self.integrator = integrator
+        self.substeps = substeps
+        self._rk = as_integrator(integrator, substeps)
+
+    @property
+    def _per_segment(self) -> int:
+        return self.N // self.segments
+
+    def _segment_bounds(self, j: int) -> tuple[float, float]:
+        m = self._per_segment
+        return float(self.grid[j * m]), float(self.grid[(j + 1) * m])
+
+    def _u(self, A: ca.SX, sigma) -> ca.SX:
+        b = basis_values(sigma, self.order, self.basis)
+        return sum(A[:, i] * b[i] for i in range(self.order + 1))
+
+    def build(self, ctx: Context) -> None:
+        pr = ctx.prob
+        n1 = self.order + 1
+        x = ctx.x0
+        ctx.coefficients = []
+        bernstein = self.basis == "bernstein"
+        lb = pr.u_lb if bernstein else -np.inf
+        ub = pr.u_ub if bernstein else np.inf
+        guess = np.zeros((n1, pr.nu))
+        guess[:] = pr.u_guess if bernstein else 0.0
+        if not bernstein:
+            guess[0] = pr.u_guess
+        for j in range(self.segments):
+            ctx.stage()
+            if j == 0 and pr.x0 is None and not pr.x0_parametric:
+                x = ctx.state(0.0)
+            a, b = self._segment_bounds(j)
+            scale = np.tile(pr.u_scale, n1)
+            alpha = ctx.b.variable(
+                "alpha", n1 * pr.nu, np.tile(lb, n1) if bernstein else lb,
+                np.tile(ub, n1) if bernstein else ub, scale, "coef", a, guess.ravel(),
+            )
+            A = ca.reshape(alpha, pr.nu, n1)
+            ctx.coefficients.append(A)
+            for k in range(j * self._per_segment, (j + 1) * self._per_segment):
+                tk = ctx.tau(k, 0.0)
+
+                def u_at(s: float, k=k, A=A, a=a, b=b) -> ca.SX:
+                    return self._u(A, (ctx.tau(k, s) - a) / (b - a))
+
+                if k:
+                    ctx.state_bounds(x, tk)
+                ctx.path(x, u_at(0.0), tk, first=k == 0)
+                if not bernstein:
+                    for s in self._rk.fractions():
+                        ctx.b.constraint(u_at(s), pr.u_lb, pr.u_ub, "ub", ctx.tau(k, s))
+                x_next, q, subs = self._rk.step(ctx.rhs(k, u_at), x, ctx.h(k))
+                ctx.add_cost(q)
+                ctx.node(x, u_at(0.0))
+                ctx.fine(tk, x, u_at(0.0))
+                for s, xs in subs[:-1]:
+                    ctx.fine(ctx.tau(k, s), xs, u_at(s))
+                x = x_next
+        ctx.terminal_stage(x, u_at(1.0))
+        ctx.state_bounds(x, 1.0)
+
+    def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
+        pieces = []
+        for j, A in enumerate(ctx.coefficients):
+            a, b = self._segment_bounds(j)
+            pieces.append(self._u(A, (tau - a) / (b - a)))
+        u = pieces[-1]
+        for j in range(self.segments - 2, -1, -1):
+            u = ca.if_else(tau < self._segment_bounds(j)[1], pieces[j], u)
+        return u
+
+    def coefficient_shift(self, ctx: Context) -> sp.csr_matrix:
+        """alpha' fitted (least squares on 2(n+1) points per segment) so that
+        u(tau; alpha') = u(tau + dtau; alpha), holding u beyond the horizon end."""
+        n1, nseg = self.order + 1, self.segments
+        dtau = float(self.grid[1] - self.grid[0])
+        sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(2 * n1) + 0.5) / (2 * n1))
+        fit = np.linalg.pinv(np.array(basis_values(sig, self.order, self.basis)).T)
+        M = np.zeros((nseg * n1, nseg * n1))
+        for j in range(nseg):
+            a, b = self._segment_bounds(j)
+            target = np.minimum(a + sig * (b - a) + dtau, 1.0)
+            E = np.zeros((sig.size, nseg * n1))
+            for i, t in enumerate(target):
+                jj = min(int(np.searchsorted(self._breaks, t, side="right")) - 1, nseg - 1)
+                aa, bb = self._segment_bounds(jj)
+                E[i, jj * n1 : (jj + 1) * n1] = basis_values((t - aa) / (bb - aa), self.order, self.basis)
+            M[j * n1 : (j + 1) * n1] = fit @ E
+        idx = np.concatenate([s.index for s in ctx.b.w_slots if s.kind == "coef"])
+        full = sp.kron(sp.csr_matrix(M), sp.identity(ctx.prob.nu)).tocoo()
+        nw = ctx.b.nw
+        return sp.csr_matrix((full.data, (idx[full.row], idx[full.col])), shape=(nw, nw))
+
+    @property
+    def _breaks(self) -> np.ndarray:
+        return np.array([self._segment_bounds(j)[0] for j in range(self.segments)] + [1.0])
+
+
+@register("piecewise_constant")
+class PiecewiseConstant(PolynomialControl):
+    """Controls constant on each of ``segments`` pieces (k segments), states by RK."""
+
+    def __init__(
+        self,
+        N: int = 50,
+        grid: Sequence[float] | None = None,
+        segments: int = 10,
+        integrator: RungeKutta | str = "rk4",
+        substeps: int = 1,
+    ) -> None:
+        super().__init__(N, grid, 0, segments, "bernstein", integrator, substeps)

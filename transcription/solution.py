@@ -1,0 +1,153 @@
+"""The ``Solution`` of a transcribed OCP: trajectories, solver statistics and a plot."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .ipopt import SolveResult, constraint_violation
+from .nlp import NLP
+
+
+@dataclass
+class Solution:
+    """An OCP solution. Arrays are (time, dimension): ``x[k]`` is the state at ``t[k]``.
+
+    ``t, x`` are the N+1 nodes, ``u`` the N controls at the interval starts; ``t_fine,
+    x_fine, u_fine`` the backend's dense trajectory (RK substeps, collocation points).
+    ``control(t)`` evaluates the control exactly (held, or the backend's polynomial) and
+    ``state(t)`` interpolates the dense states linearly. ``constraint_violation`` is
+    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling.
+    """
+
+    method: str
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    t_fine: np.ndarray
+    x_fine: np.ndarray
+    u_fine: np.ndarray
+    objective: float
+    success: bool
+    status: str
+    iterations: int
+    solve_time: float
+    build_time: float
+    constraint_violation: float
+    T: float
+    state_names: list[str]
+    control_names: list[str]
+    nlp: NLP = field(repr=False)
+    result: SolveResult = field(repr=False)
+    p: np.ndarray = field(repr=False)
+
+    @classmethod
+    def from_result(
+        cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float
+    ) -> Solution:
+        pr = nlp.prob
+        if np.all(np.isfinite(res.w)):
+            t, x, u = (np.array(v) for v in nlp.trajectory(res.w, p))
+            tf, xf, uf = (np.array(v) for v in nlp.fine(res.w, p))
+        else:
+            n = len(nlp.method.grid)
+            t, x, u = np.full((1, n), np.nan), np.full((pr.nx, n), np.nan), np.full((pr.nu, n - 1), np.nan)
+            tf, xf, uf = t, x, np.full((pr.nu, n), np.nan)
+        T = float(t.ravel()[-1] - t.ravel()[0])
+        return cls(
+            method=repr(nlp.method),
+            t=t.ravel(),
+            x=x.T,
+            u=u.T,
+            t_fine=tf.ravel(),
+            x_fine=xf.T,
+            u_fine=uf.T,
+            objective=res.f,
+            success=res.success,
+            status=res.status,
+            iterations=res.iterations,
+            solve_time=res.solve_time,
+            build_time=build_time,
+            constraint_violation=constraint_violation(nlp, res.w, res.g),
+            T=T,
+            state_names=pr.state_names,
+            control_names=pr.control_names,
+            nlp=nlp,
+            result=res,
+            p=p,
+        )
+
+    @property
+    def t_tau(self) -> np.ndarray:
+        """The node times normalised to [0, 1]."""
+        return (self.t - self.t[0]) / self.T
+
+    def control(self, t) -> np.ndarray:
+        """u(t), exactly as the backend parameterises it; shape (nu,) or (len(t), nu)."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        tau = np.clip((ts - self.t[0]) / self.T, 0.0, 1.0)
+        f = self.nlp.control.map(ts.size)
+        out = np.array(f(self.result.w, self.p, tau.reshape(1, -1))).T
+        return out[0] if np.ndim(t) == 0 else out
+
+    def state(self, t) -> np.ndarray:
+        """x(t) by linear interpolation of the dense trajectory."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.stack([np.interp(ts, self.t_fine, self.x_fine[:, i]) for i in range(self.x.shape[1])], axis=1)
+        return out[0] if np.ndim(t) == 0 else out
+
+    def summary(self) -> str:
+        """A one-screen summary."""
+        flag = "success" if self.success else "FAILED"
+        lines = [
+            f"method      {self.method}",
+            f"status      {self.status} ({flag})",
+            f"objective   {self.objective:.6g}",
+            f"final time  {self.T:.6g} s",
+            f"iterations  {self.iterations}",
+            f"build time  {self.build_time * 1e3:.1f} ms",
+            f"solve time  {self.solve_time * 1e3:.1f} ms",
+            f"max constraint violation {self.constraint_violation:.2e}",
+            "final state " + np.array2string(self.x[-1], precision=4, suppress_small=True),
+        ]
+        return "\n".join(lines)
+
+    def plot(self, path: str | None = None, title: str | None = None):
+        """States and controls with their bounds; saved to ``path`` if given (no display)."""
+        import matplotlib
+
+        if path is not None:
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        pr = self.nlp.prob
+        nx, nu = self.x.shape[1], self.u.shape[1]
+        fig, axes = plt.subplots(nx + nu, 1, figsize=(7, 1.6 * (nx + nu) + 0.8), sharex=True)
+        axes = np.atleast_1d(axes)
+        for i in range(nx):
+            ax = axes[i]
+            ax.plot(self.t_fine, self.x_fine[:, i], "-", lw=1.2)
+            ax.plot(self.t, self.x[:, i], ".", ms=3)
+            _bounds(ax, pr.x_lb[i], pr.x_ub[i])
+            ax.set_ylabel(self.state_names[i])
+        tc = np.linspace(self.t[0], self.t[-1], 20 * len(self.t))
+        uc = self.control(tc).reshape(len(tc), nu)
+        for i in range(nu):
+            ax = axes[nx + i]
+            ax.plot(tc, uc[:, i], "-", lw=1.2, color="C3")
+            _bounds(ax, pr.u_lb[i], pr.u_ub[i])
+            ax.set_ylabel(self.control_names[i])
+        axes[-1].set_xlabel("t [s]")
+        fig.suptitle(title or f"{pr.name}: {self.method}, J = {self.objective:.4g}", fontsize=9)
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+        return fig
+
+
+def _bounds(ax, lo: float, hi: float) -> None:
+    for b in (lo, hi):
+        if np.isfinite(b):
+            ax.axhline(b, color="k", ls="--", lw=0.7, alpha=0.6)

@@ -1,0 +1,50 @@
+"""One call from an OCP to a Solution."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ocp.problem import OCP
+
+from .base import Transcription, get_method
+from .guess import initial_guess
+from .ipopt import IpoptSolver
+from .nlp import nlp_parameters
+from .solution import Solution
+
+
+def solve(
+    ocp: OCP,
+    method: str | Transcription | type[Transcription] = "multiple_shooting",
+    N: int | None = None,
+    *,
+    x0=None,
+    params: dict | None = None,
+    t0: float | None = None,
+    guess: Solution | None = None,
+    options: dict | None = None,
+    verbose: bool = False,
+    **method_options,
+) -> Solution:
+    """Transcribe ``ocp`` with ``method`` (a name, class or instance) and solve with Ipopt.
+
+    ``N`` and ``method_options`` configure the backend (``degree=3, scheme='radau'``, ...);
+    ``x0`` sets a parametric initial state, ``params`` parameter values, ``guess`` a starting
+    Solution (of any backend), ``options`` Ipopt options ('max_iter', 'ipopt.tol', ...).
+    A failed solve returns a Solution with ``success`` False and Ipopt's status.
+    """
+    if not isinstance(ocp, OCP):
+        raise TypeError(f"solve expects an OCP, got {type(ocp).__name__}")
+    if N is not None:
+        method_options["N"] = N
+    tr = get_method(method, **method_options)
+    start = time.perf_counter()
+    nlp = tr.transcribe(ocp)
+    solver = IpoptSolver(nlp, options, verbose)
+    build = time.perf_counter() - start
+    p = nlp_parameters(nlp, x0, params, t0)
+    x0_num = None if x0 is None else np.asarray(x0, float).ravel()
+    res = solver.solve(p, initial_guess(nlp, x0_num, guess))
+    return Solution.from_result(nlp, res, p, build)
