@@ -83,9 +83,7 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
     ) if ocp.controls else np.zeros(0)
     x_guess = None
     if any(v.guess is not None for v in ocp.states):
-        x_guess = np.concatenate(
-            [v.guess if v.guess is not None else np.zeros(v.size) for v in ocp.states]
-        )
+        x_guess = _state_guess(ocp.states)
     return CompiledOCP(
         name=ocp.name,
         nx=ocp.nx,
@@ -124,8 +122,29 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
     )
 
 
+def _state_guess(states):
+    """x_guess(t) stacked from each state's constant or time-dependent guess."""
+
+    def one(v, t: float) -> np.ndarray:
+        if v.guess is None:
+            return np.zeros(v.size)
+        g = v.guess(t) if callable(v.guess) else v.guess
+        out = np.asarray(g, dtype=float).ravel()
+        if out.size != v.size or not np.all(np.isfinite(out)):
+            raise ValueError(f"guess of state {v.name!r} must give {v.size} finite values")
+        return out
+
+    return lambda t: np.concatenate([one(v, t) for v in states])
+
+
 def _element_names(vs) -> list[str]:
-    return [v.name if v.size == 1 else f"{v.name}[{i}]" for v in vs for i in range(v.size)]
+    names = []
+    for v in vs:
+        if v.labels:
+            names.extend(v.labels)
+        else:
+            names.extend([v.name] if v.size == 1 else [f"{v.name}[{i}]" for i in range(v.size)])
+    return names
 
 
 def _final_state_value(ocp: OCP) -> np.ndarray | None:

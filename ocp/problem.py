@@ -15,7 +15,7 @@ references r(t) are symbols bound to signals; each transcription samples them on
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -35,7 +35,8 @@ class Variable:
     lb: np.ndarray
     ub: np.ndarray
     scale: np.ndarray
-    guess: np.ndarray | None = None
+    guess: np.ndarray | Callable[[float], np.ndarray] | None = None
+    labels: tuple[str, ...] = ()
 
     @property
     def size(self) -> int:
@@ -140,10 +141,11 @@ class OCP:
         self.x0_parametric = False
         self.t0 = 0.0
         self.time: float | FreeTime | None = None
+        self.meta: dict = {}
 
     # -- declarations -------------------------------------------------------------------
     def _declare(
-        self, kind: list[Variable], name: str, size: int, lb, ub, scale, guess
+        self, kind: list[Variable], name: str, size: int, lb, ub, scale, guess, labels=None
     ) -> ca.SX:
         if not isinstance(name, str) or not name.isidentifier():
             raise ValueError(f"variable name must be an identifier, got {name!r}")
@@ -158,20 +160,31 @@ class OCP:
         sc = _as_vector(scale, size, 1.0, f"{name} scale")
         if (sc <= 0).any():
             raise ValueError(f"{name}: scales must be positive")
-        g = None if guess is None else _as_vector(guess, size, 0.0, f"{name} guess")
+        if guess is None or callable(guess):
+            g = guess
+        else:
+            g = _as_vector(guess, size, 0.0, f"{name} guess")
+        if labels is not None and len(labels) != size:
+            raise ValueError(f"{name}: {len(labels)} labels for {size} entries")
         sym = ca.SX.sym(name, size)
-        kind.append(Variable(name, sym, lb_a, ub_a, sc, g))
+        kind.append(Variable(name, sym, lb_a, ub_a, sc, g, tuple(labels or ())))
         return sym
 
-    def state(self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None) -> ca.SX:
-        """Declare a state vector with simple bounds ``lb <= x <= ub`` and nominal ``scale``."""
-        return self._declare(self.states, name, size, lb, ub, scale, guess)
+    def state(
+        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None, labels=None
+    ) -> ca.SX:
+        """Declare a state vector with simple bounds ``lb <= x <= ub`` and nominal ``scale``.
+
+        ``guess`` is a constant or a function of time (for example the reference) that
+        transcriptions use as their initial guess; ``labels`` name the entries in plots.
+        """
+        return self._declare(self.states, name, size, lb, ub, scale, guess, labels)
 
     def control(
-        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None
+        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None, labels=None
     ) -> ca.SX:
         """Declare a control vector with simple bounds and nominal scale."""
-        return self._declare(self.controls, name, size, lb, ub, scale, guess)
+        return self._declare(self.controls, name, size, lb, ub, scale, guess, labels)
 
     def parameter(self, name: str, size: int = 1, value: ArrayLike | None = None) -> ca.SX:
         """Declare a parameter; its ``value`` may be given now or at solve time."""
@@ -340,7 +353,7 @@ class CompiledOCP:
     u_ub: np.ndarray
     x_scale: np.ndarray
     u_scale: np.ndarray
-    x_guess: np.ndarray | None
+    x_guess: Callable[[float], np.ndarray] | None
     u_guess: np.ndarray
     x0: np.ndarray | None
     x0_parametric: bool

@@ -8,7 +8,8 @@ cost and endpoint conditions. Registering a name makes it selectable by that nam
 
 from __future__ import annotations
 
-import copy
+import ast
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import ClassVar
@@ -37,17 +38,43 @@ def register(name: str) -> Callable[[type[Transcription]], type[Transcription]]:
     return deco
 
 
+def parse_spec(spec: str) -> tuple[str, dict]:
+    """'collocation:degree=3,scheme=radau' -> ('collocation', {'degree': 3, 'scheme': 'radau'})."""
+    name, _, rest = spec.partition(":")
+    options = {}
+    for item in filter(None, (s.strip() for s in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise ValueError(f"method option {item!r} in {spec!r} is not key=value")
+        try:
+            options[key.strip()] = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError):
+            options[key.strip()] = value.strip()
+    return name.strip(), options
+
+
 def get_method(method: str | Transcription | type[Transcription], **options) -> Transcription:
-    """Resolve a name, class or instance (as solve_ivp's ``method``) into an instance."""
+    """Resolve a name (optionally 'name:key=value,...'), class or instance (as solve_ivp's
+    ``method``) into an instance."""
     if isinstance(method, Transcription):
         return method.replace(**options) if options else method
     if isinstance(method, type) and issubclass(method, Transcription):
-        return method(**options)
+        return _construct(method, options)
     if isinstance(method, str):
+        method, spec_options = parse_spec(method)
+        options = {**spec_options, **options}
         if method not in METHODS:
             raise ValueError(f"unknown transcription {method!r}; choose from {sorted(METHODS)}")
-        return METHODS[method](**options)
+        return _construct(METHODS[method], options)
     raise TypeError(f"method must be a name, a Transcription class or instance, got {method!r}")
+
+
+def _construct(cls: type[Transcription], options: dict) -> Transcription:
+    allowed = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no option(s) {unknown}; its options are {allowed}")
+    return cls(**options)
 
 
 class Transcription(ABC):
@@ -76,24 +103,23 @@ class Transcription(ABC):
 
     def replace(self, **options) -> Transcription:
         """A copy with some options changed (``N=...`` drops a custom grid)."""
-        new = copy.copy(self)
-        if "N" in options:
-            new._grid = None
-        for k, v in options.items():
-            if not hasattr(new, k):
-                raise TypeError(f"{type(self).__name__} has no option {k!r}")
-            setattr(new, k, v)
-        new.__init__(**{k: getattr(new, k) for k in new._options()})
-        return new
+        kwargs = {k: getattr(self, k) for k in self._options() if k != "grid"}
+        kwargs["grid"] = None if "N" in options else self._grid
+        kwargs.update(options)
+        return _construct(type(self), kwargs)
 
     def _options(self) -> list[str]:
-        import inspect
-
         return [p for p in inspect.signature(type(self).__init__).parameters if p != "self"]
 
     def __repr__(self) -> str:
-        opts = ", ".join(f"{k}={getattr(self, k)!r}" for k in self._options() if k != "grid")
-        return f"{type(self).__name__}({opts})"
+        """The class with N and every option that differs from its default."""
+        params = inspect.signature(type(self).__init__).parameters
+        opts = [f"N={self.N}"] + [
+            f"{k}={getattr(self, k)!r}"
+            for k in self._options()
+            if k not in ("N", "grid") and getattr(self, k) != params[k].default
+        ]
+        return f"{type(self).__name__}({', '.join(opts)})"
 
     def transcribe(self, ocp: OCP | CompiledOCP) -> NLP:
         """Build the NLP of ``ocp`` on this transcription's grid."""

@@ -18,8 +18,10 @@ from .base import Context, Transcription, register
 
 
 def collocation_coefficients(degree: int, scheme: str) -> tuple[np.ndarray, ...]:
-    """Points tau (with tau_0 = 0), derivative matrix C[r, j] = l_r'(tau_j), end values
-    D[r] = l_r(1) and quadrature weights B[j] = int_0^1 l_j."""
+    """Points tau (with tau_0 = 0), derivative matrix C[r, j] = l_r'(tau_j) and end values
+    D[r] = l_r(1) of the basis on tau_0..tau_d, and quadrature weights B[j] = int_0^1 m_j
+    of the basis m_j on the collocation points tau_1..tau_d alone (B[0] = 0), so the
+    quadrature uses only the values of L where the dynamics are collocated."""
     tau = np.append(0.0, ca.collocation_points(degree, scheme))
     d = degree
     C = np.zeros((d + 1, d + 1))
@@ -31,9 +33,13 @@ def collocation_coefficients(degree: int, scheme: str) -> tuple[np.ndarray, ...]
             if j != r:
                 basis *= np.poly1d([1.0, -tau[j]]) / (tau[r] - tau[j])
         D[r] = basis(1.0)
-        dbasis = np.polyder(basis)
-        C[r] = dbasis(tau)
-        B[r] = np.polyint(basis)(1.0)
+        C[r] = np.polyder(basis)(tau)
+    for j in range(1, d + 1):
+        m = np.poly1d([1.0])
+        for i in range(1, d + 1):
+            if i != j:
+                m *= np.poly1d([1.0, -tau[i]]) / (tau[j] - tau[i])
+        B[j] = np.polyint(m)(1.0)
     return tau, C, D, B
 
 

@@ -13,7 +13,8 @@ def state_guess(nlp: NLP, x0: np.ndarray | None):
     pr = nlp.prob
     lo, hi = pr.x_lb, pr.x_ub
     if pr.x_guess is not None:
-        start = end = pr.x_guess
+        T = pr.time.guess if pr.free_final_time else pr.time
+        return lambda tau: np.clip(pr.x_guess(pr.t0 + tau * T), lo, hi)
     else:
         start = x0 if x0 is not None else pr.x0
         start = np.clip(np.zeros(pr.nx), lo, hi) if start is None else start

@@ -153,7 +153,8 @@ class PolynomialControl(Transcription):
             for i, t in enumerate(target):
                 jj = min(int(np.searchsorted(self._breaks, t, side="right")) - 1, nseg - 1)
                 aa, bb = self._segment_bounds(jj)
-                E[i, jj * n1 : (jj + 1) * n1] = basis_values((t - aa) / (bb - aa), self.order, self.basis)
+                sigma = (t - aa) / (bb - aa)
+                E[i, jj * n1 : (jj + 1) * n1] = basis_values(sigma, self.order, self.basis)
             M[j * n1 : (j + 1) * n1] = fit @ E
         idx = np.concatenate([s.index for s in ctx.b.w_slots if s.kind == "coef"])
         full = sp.kron(sp.csr_matrix(M), sp.identity(ctx.prob.nu)).tocoo()

@@ -29,7 +29,6 @@ def resimulate(sol: Solution, points_per_interval: int = 10, rtol: float = 1e-10
     nlp = sol.nlp
     pr = nlp.prob
     pv = sol.p[nlp.param_slices["p"]]
-    r_slice = nlp.param_slices["r"]
     w = sol.result.w
     t0, T = sol.t[0], sol.T
 

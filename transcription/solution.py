@@ -52,7 +52,8 @@ class Solution:
             tf, xf, uf = (np.array(v) for v in nlp.fine(res.w, p))
         else:
             n = len(nlp.method.grid)
-            t, x, u = np.full((1, n), np.nan), np.full((pr.nx, n), np.nan), np.full((pr.nu, n - 1), np.nan)
+            t = np.full((1, n), np.nan)
+            x, u = np.full((pr.nx, n), np.nan), np.full((pr.nu, n - 1), np.nan)
             tf, xf, uf = t, x, np.full((pr.nu, n), np.nan)
         T = float(t.ravel()[-1] - t.ravel()[0])
         return cls(
@@ -94,7 +95,8 @@ class Solution:
     def state(self, t) -> np.ndarray:
         """x(t) by linear interpolation of the dense trajectory."""
         ts = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.stack([np.interp(ts, self.t_fine, self.x_fine[:, i]) for i in range(self.x.shape[1])], axis=1)
+        xf = self.x_fine
+        out = np.stack([np.interp(ts, self.t_fine, xf[:, i]) for i in range(xf.shape[1])], axis=1)
         return out[0] if np.ndim(t) == 0 else out
 
     def summary(self) -> str:

@@ -1,0 +1,109 @@
+"""The record of a closed-loop run."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Trace:
+    """A closed loop of K steps. Arrays are (time, dimension).
+
+    ``t, x``: the K+1 measured times and states; ``u``: the K applied controls;
+    ``ref``: the reference at each t (K+1, nr) when the controller tracks one;
+    ``plans``: the predicted state trajectories (K, N+1, nx) and ``plan_t`` their times;
+    per step: ``solve_time`` (solver wall time), ``step_time`` (the whole ``step`` call),
+    ``iterations``, ``success``, ``fallback`` (the controller applied a fallback),
+    ``status``, ``cost`` (the NLP objective); ``margins`` (K+1, nh): the constraint
+    margins ub - h and h - lb stacked, negative where violated.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    ref: np.ndarray | None = None
+    plans: np.ndarray | None = None
+    plan_t: np.ndarray | None = None
+    solve_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    step_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    success: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    fallback: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    status: list[str] = field(default_factory=list)
+    cost: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    margins: np.ndarray | None = None
+    state_names: list[str] = field(default_factory=list)
+    control_names: list[str] = field(default_factory=list)
+    u_lb: np.ndarray | None = None
+    u_ub: np.ndarray | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self.u)
+
+    @property
+    def overhead(self) -> np.ndarray:
+        """Time per step spent outside the solver (Python, parameter set-up, shifting)."""
+        return self.step_time - self.solve_time
+
+    def tracking_rmse(self, components: slice | list[int] | None = None) -> float:
+        """sqrt(mean ||x_i - ref_i||^2) over the run, on the given state components."""
+        if self.ref is None:
+            raise ValueError("this trace has no reference")
+        idx = slice(None) if components is None else components
+        e = self.x[:, idx] - self.ref[:, idx]
+        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+    def max_violation(self) -> float:
+        """The largest constraint violation over the run (0 if none)."""
+        if self.margins is None or self.margins.size == 0:
+            return 0.0
+        return float(max(0.0, -np.min(self.margins)))
+
+    def summary(self) -> dict:
+        """Headline numbers: solve time median/p95/max, iterations, failures, violation."""
+        st = self.solve_time
+        return {
+            "steps": self.steps,
+            "solve_time_median": float(np.median(st)) if st.size else float("nan"),
+            "solve_time_p95": float(np.percentile(st, 95)) if st.size else float("nan"),
+            "solve_time_max": float(np.max(st)) if st.size else float("nan"),
+            "overhead_median": float(np.median(self.overhead)) if st.size else float("nan"),
+            "iterations_median": float(np.median(self.iterations)) if st.size else float("nan"),
+            "failed_steps": int(np.sum(~self.success)),
+            "fallback_steps": int(np.sum(self.fallback)),
+            "max_violation": self.max_violation(),
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Save to .npz (everything) or .csv (t, x, u, per-step statistics)."""
+        path = Path(path)
+        if path.suffix == ".csv":
+            with path.open("w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["t", *self.state_names, *self.control_names, "solve_time",
+                            "iterations", "success", "fallback", "status"])
+                for i in range(len(self.t)):
+                    row = [self.t[i], *self.x[i]]
+                    if i < self.steps:
+                        row += [*self.u[i], self.solve_time[i], self.iterations[i],
+                                int(self.success[i]), int(self.fallback[i]), self.status[i]]
+                    w.writerow(row)
+            return
+        arrays = {k: v for k, v in self.__dict__.items() if v is not None}
+        arrays["status"] = np.array(self.status)
+        np.savez_compressed(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trace:
+        """Load a trace saved as .npz."""
+        with np.load(path, allow_pickle=False) as data:
+            kw = {k: data[k] for k in data.files}
+        kw["status"] = [str(s) for s in kw["status"]]
+        for k in ("state_names", "control_names"):
+            kw[k] = [str(s) for s in kw.get(k, [])]
+        return cls(**kw)

@@ -1,0 +1,357 @@
+"""Semi-Lagrangian solver of the Hamilton-Jacobi-Bellman equation on 1- to 3-D grids.
+
+The HJB equation ``dV/dt + min_u [L(x, u) + dV/dx f(x, u)] = 0`` is discretised by applying
+Bellman's principle over one time step ``dt`` at every node ``x_i`` of a rectangular grid:
+
+    V(x_i) = min_u [ l_dt(x_i, u) + V(y(x_i, u)) ]
+
+where ``y`` is the foot of the characteristic and ``V(y)`` is the multilinear interpolant
+of the nodal values. ``scheme="euler"`` uses ``y = x + dt f(x, u)`` and
+``l_dt = dt L(x, u)``; ``scheme="rk2"`` (default) uses Heun's foot
+``y = x + dt/2 [f(x, u) + f(x + dt f(x, u), u)]`` and the trapezoidal cost
+``l_dt = dt/2 [L(x, u) + L(y, u)]``. ``u`` ranges over a finite set of candidate controls
+(see ``control_box`` for a sampled box); ties pick the first candidate.
+
+Boundary: feet outside the grid are clamped (projected) onto the box, i.e. the value is
+extrapolated constantly across the boundary. The interpolation weights stay convex, so the
+scheme is monotone and stable, but values near the boundary are only meaningful where the
+optimal trajectories stay inside: choose the box larger than the region of interest.
+
+Dynamics and costs are time-invariant, given either as vectorised numpy callables
+(``f(x, u)`` with ``x`` of shape ``(M, n)``, ``u`` of shape ``(m,)``, returning ``(M, n)``)
+or as CasADi Functions of column vectors, evaluated on all nodes at once with ``.map``.
+Since the feet do not change between iterations, the interpolation is assembled once into
+a sparse matrix and each Bellman update is a sparse product followed by a minimum.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike
+
+Dynamics = Callable[[np.ndarray, np.ndarray], np.ndarray] | ca.Function
+RunningCost = Callable[[np.ndarray, np.ndarray], np.ndarray] | ca.Function
+StateFunction = Callable[[np.ndarray], np.ndarray] | ca.Function
+Scheme = Literal["euler", "rk2"]
+
+
+def control_box(lower: ArrayLike, upper: ArrayLike, num: int | Sequence[int]) -> np.ndarray:
+    """Candidate controls sampling the box ``lower <= u <= upper``: shape ``(p, m)``.
+
+    ``num`` samples per control axis (equally spaced, end points included), tensor grid.
+    """
+    lower, upper = np.atleast_1d(lower).astype(float), np.atleast_1d(upper).astype(float)
+    num = np.broadcast_to(num, lower.shape)
+    if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower > upper):
+        raise ValueError(f"need 1-D bounds with lower <= upper, got {lower} and {upper}")
+    axes = [np.linspace(lo, up, k) for lo, up, k in zip(lower, upper, num, strict=True)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, lower.size)
+
+
+def _check_grid(grid: Sequence[ArrayLike]) -> tuple[np.ndarray, ...]:
+    axes = tuple(np.asarray(g, dtype=float) for g in grid)
+    for d, g in enumerate(axes):
+        if g.ndim != 1 or g.size < 2 or not np.all(np.isfinite(g)) or np.any(np.diff(g) <= 0):
+            raise ValueError(
+                f"grid axis {d} must be a finite, strictly increasing 1-D array with at least "
+                f"2 points; pass the grid as a list of axes, e.g. [np.linspace(-1, 1, 101)]"
+            )
+    if not 1 <= len(axes) <= 3:
+        raise ValueError(
+            f"the HJB grid must have 1 to 3 axes (the node count grows like N^n), got {len(axes)}"
+        )
+    return axes
+
+
+def _check_controls(controls: ArrayLike) -> np.ndarray:
+    u = np.asarray(controls, dtype=float)
+    if u.ndim == 1:
+        u = u[:, None]
+    if u.ndim != 2 or u.shape[0] == 0 or not np.all(np.isfinite(u)):
+        raise ValueError(
+            f"controls must be a finite array of shape (p,) or (p, m), p >= 1, got {u.shape}"
+        )
+    return u
+
+
+def _vectorised(fun: Callable | ca.Function, name: str, dims: tuple[int, ...]) -> Callable:
+    """``fun`` as a numpy callable of points ``(M, dims[0])`` and, if any, a control."""
+    if isinstance(fun, ca.Function):
+        sizes = tuple(fun.numel_in(i) for i in range(fun.n_in()))
+        if sizes != dims or fun.n_out() != 1:
+            raise ValueError(
+                f"{name}: CasADi Function must take inputs of sizes {dims} and return one "
+                f"output, got inputs {sizes} and {fun.n_out()} outputs"
+            )
+
+        def call(x: np.ndarray, *u: np.ndarray) -> np.ndarray:
+            cols = [np.tile(np.reshape(v, (-1, 1)), (1, x.shape[0])) for v in u]
+            return np.asarray(fun.map(x.shape[0])(x.T, *cols)).T
+
+        return call
+    if not callable(fun):
+        raise TypeError(f"{name} must be a callable or a casadi.Function, got {type(fun).__name__}")
+    return fun
+
+
+def _evaluate(fun: Callable, name: str, shape: tuple[int, ...], *args: np.ndarray) -> np.ndarray:
+    """Call ``fun`` and check its result has ``shape``; scalar results may be ``(M, 1)``."""
+    out = np.asarray(fun(*args), dtype=float)
+    if len(shape) == 1 and out.shape in ((), (1,), (shape[0], 1), (1, shape[0])):
+        out = np.broadcast_to(out.reshape(-1), shape)
+    if out.shape != shape:
+        raise ValueError(
+            f"{name} returned shape {out.shape} for {shape[0]} points, expected {shape}"
+        )
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{name} returned non-finite values")
+    return out
+
+
+def _corners(grid: tuple[np.ndarray, ...], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flat node indices and weights ``(M, 2^n)`` of the multilinear interpolant at ``x``.
+
+    Points are clamped to the box first, so all weights are in [0, 1] and sum to 1.
+    """
+    shape = tuple(g.size for g in grid)
+    idx = np.zeros((x.shape[0], 1), dtype=np.intp)
+    w = np.ones((x.shape[0], 1))
+    for d, g in enumerate(grid):
+        p = np.clip(x[:, d], g[0], g[-1])
+        i = np.clip(np.searchsorted(g, p, side="right") - 1, 0, g.size - 2)
+        t = (p - g[i]) / (g[i + 1] - g[i])
+        stride = int(np.prod(shape[d + 1 :]))
+        idx = np.concatenate([idx + i[:, None] * stride, idx + (i[:, None] + 1) * stride], 1)
+        w = np.concatenate([w * (1 - t)[:, None], w * t[:, None]], 1)
+    return idx, w
+
+
+def _interpolate(grid: tuple[np.ndarray, ...], values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Multilinear interpolant of the flat nodal ``values`` at points ``x`` ``(M, n)``."""
+    idx, w = _corners(grid, x)
+    return np.where(w > 0, w * values[idx], 0.0).sum(axis=1)  # w = 0 masks V = inf
+
+
+@dataclass(frozen=True, eq=False)
+class _Step:
+    """One semi-Lagrangian step: feet ``y(x, u_j)`` and costs ``l_dt(x, u_j)``."""
+
+    f: Callable
+    L: Callable
+    controls: np.ndarray
+    dt: float
+    scheme: Scheme
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Feet ``(p, M, n)`` and step costs ``(p, M)`` for points ``x`` ``(M, n)``."""
+        M, dt = x.shape[0], self.dt
+        feet, costs = [], []
+        for u in self.controls:
+            k1 = _evaluate(self.f, "dynamics", x.shape, x, u)
+            if self.scheme == "euler":
+                y = x + dt * k1
+                cost = dt * _evaluate(self.L, "running_cost", (M,), x, u)
+            else:
+                k2 = _evaluate(self.f, "dynamics", x.shape, x + dt * k1, u)
+                y = x + 0.5 * dt * (k1 + k2)
+                L0 = _evaluate(self.L, "running_cost", (M,), x, u)
+                cost = 0.5 * dt * (L0 + _evaluate(self.L, "running_cost", (M,), y, u))
+            feet.append(y)
+            costs.append(cost)
+        return np.stack(feet), np.stack(costs)
+
+
+@dataclass(frozen=True, eq=False)
+class HJBSolution:
+    """Value function on the grid with its interpolant and the greedy feedback.
+
+    ``values`` is ``V(., 0)`` on the grid (shape ``(N_1, ..., N_n)``, ``inf`` where the
+    target is not reached within ``max_time``). For fixed-horizon problems ``times`` holds
+    ``t_k = k dt`` and ``history[k]`` the nodal ``V(., t_k)``; both are ``None`` for
+    stationary (minimum-time) problems. ``iterations`` counts Bellman updates and
+    ``converged`` tells whether the fixed-point iteration met its tolerance.
+    """
+
+    grid: tuple[np.ndarray, ...]
+    values: np.ndarray
+    controls: np.ndarray
+    dt: float
+    times: np.ndarray | None
+    history: np.ndarray | None
+    iterations: int
+    converged: bool
+    _step: _Step = field(repr=False)
+
+    def _points(self, x: ArrayLike) -> tuple[np.ndarray, tuple[int, ...]]:
+        x = np.asarray(x, dtype=float)
+        n = len(self.grid)
+        if x.shape[-1:] != (n,):
+            raise ValueError(f"states must have shape (..., {n}), got {x.shape}")
+        return x.reshape(-1, n), x.shape[:-1]
+
+    def _nodal(self, t: float) -> np.ndarray:
+        """Flat nodal values at time ``t`` (linear in time between steps, clipped to [0, T])."""
+        if self.history is None:
+            return self.values.reshape(-1)
+        K = self.history.shape[0] - 1
+        s = np.clip(t, 0.0, self.times[-1]) / self.dt
+        k = min(int(s), K - 1)
+        return ((1 - (s - k)) * self.history[k] + (s - k) * self.history[k + 1]).reshape(-1)
+
+    def value(self, x: ArrayLike, t: float = 0.0) -> np.ndarray:
+        """Interpolated ``V(x, t)`` for states ``x`` of shape ``(..., n)``; returns ``(...)``.
+
+        States outside the box are clamped onto it; ``t`` is ignored for stationary problems.
+        """
+        pts, batch = self._points(x)
+        return _interpolate(self.grid, self._nodal(t), pts).reshape(batch)
+
+    def policy(self, x: ArrayLike, t: float = 0.0) -> np.ndarray:
+        """Feedback ``u(x, t) = argmin_u [ l_dt(x, u) + V(y(x, u), t + dt) ]``: ``(..., m)``.
+
+        The same one-step expression as the solver, evaluated at arbitrary states (first
+        candidate on ties). Inside a minimum-time target the choice is arbitrary.
+        """
+        pts, batch = self._points(x)
+        feet, costs = self._step(pts)
+        p, M, n = feet.shape
+        V_next = _interpolate(self.grid, self._nodal(t + self.dt), feet.reshape(-1, n))
+        best = np.argmin(costs + V_next.reshape(p, M), axis=0)
+        return self.controls[best].reshape(*batch, -1)
+
+
+def _zero_cost(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.zeros(x.shape[0])
+
+
+def _unit_cost(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.ones(x.shape[0])
+
+
+def _setup(
+    dynamics: Dynamics,
+    grid: Sequence[ArrayLike],
+    controls: ArrayLike,
+    running_cost: RunningCost,
+    dt: float,
+    scheme: Scheme,
+) -> tuple[tuple[np.ndarray, ...], np.ndarray, _Step, np.ndarray, np.ndarray, sp.csr_matrix]:
+    """Validate inputs; return grid, nodes, step, controls, step costs and the sparse
+    interpolation matrix ``W`` with ``(W V)[j N + i] = V(y(x_i, u_j))``."""
+    axes = _check_grid(grid)
+    u = _check_controls(controls)
+    n, m = len(axes), u.shape[1]
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt}")
+    if scheme not in ("euler", "rk2"):
+        raise ValueError(f"scheme must be 'euler' or 'rk2', got {scheme!r}")
+    f = _vectorised(dynamics, "dynamics", (n, m))
+    L = _vectorised(running_cost, "running_cost", (n, m))
+    step = _Step(f, L, u, float(dt), scheme)
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n)
+    feet, costs = step(nodes)
+    idx, w = _corners(axes, feet.reshape(-1, n))
+    N = nodes.shape[0]
+    indptr = np.arange(0, idx.size + 1, idx.shape[1])
+    W = sp.csr_matrix((w.ravel(), idx.ravel(), indptr), shape=(idx.shape[0], N))
+    return axes, nodes, step, u, costs.reshape(-1), W
+
+
+def solve_finite_horizon(
+    dynamics: Dynamics,
+    grid: Sequence[ArrayLike],
+    controls: ArrayLike,
+    *,
+    horizon: float,
+    dt: float,
+    running_cost: RunningCost | None = None,
+    terminal_cost: StateFunction | None = None,
+    scheme: Scheme = "rk2",
+) -> HJBSolution:
+    """Fixed-horizon HJB ``dV/dt + min_u [L + dV/dx f] = 0``, ``V(x, T) = E(x)``.
+
+    Backward in time on ``t_k = k dt`` (``dt`` is shrunk so that ``K dt = T``):
+    ``V(x_i, t_k) = min_u [ l_dt(x_i, u) + V(y(x_i, u), t_{k+1}) ]``, ``V(., t_K) = E``.
+    ``running_cost(x, u)`` and ``terminal_cost(x)`` default to zero.
+    """
+    if not (horizon > 0 and dt > 0):
+        raise ValueError(f"horizon and dt must be positive, got {horizon} and {dt}")
+    K = max(1, int(np.ceil(horizon / dt - 1e-9)))
+    axes, nodes, step, u, costs, W = _setup(
+        dynamics, grid, controls, running_cost or _zero_cost, horizon / K, scheme
+    )
+    p, N = u.shape[0], nodes.shape[0]
+    shape = tuple(g.size for g in axes)
+    history = np.empty((K + 1, N))
+    if terminal_cost is None:
+        history[K] = 0.0
+    else:
+        E = _vectorised(terminal_cost, "terminal_cost", (len(axes),))
+        history[K] = _evaluate(E, "terminal_cost", (N,), nodes)
+    for k in range(K - 1, -1, -1):
+        history[k] = (costs + W @ history[k + 1]).reshape(p, N).min(axis=0)
+    history = history.reshape(K + 1, *shape)
+    return HJBSolution(
+        grid=axes,
+        values=history[0],
+        controls=u,
+        dt=step.dt,
+        times=step.dt * np.arange(K + 1),
+        history=history,
+        iterations=K,
+        converged=True,
+        _step=step,
+    )
+
+
+def solve_min_time(
+    dynamics: Dynamics,
+    grid: Sequence[ArrayLike],
+    controls: ArrayLike,
+    *,
+    target: StateFunction,
+    dt: float,
+    max_time: float = 50.0,
+    tol: float = 1e-9,
+    max_iter: int = 100_000,
+    scheme: Scheme = "rk2",
+) -> HJBSolution:
+    """Minimum time to reach ``target``: ``min_u [1 + dV/dx f] = 0``, ``V = 0`` on target.
+
+    Fixed-point iteration of ``V(x_i) = min(max_time, min_u [ dt + V(y(x_i, u)) ])`` off
+    the target nodes (``target(x)`` returns a boolean per state), from ``V = 0``. The
+    iterates increase monotonically to the fixed point; the loop stops when the sup-norm
+    update is at most ``tol``. Nodes capped at ``max_time`` are reported as ``inf``.
+    """
+    if not max_time > 0:
+        raise ValueError(f"max_time must be positive, got {max_time}")
+    axes, nodes, step, u, costs, W = _setup(dynamics, grid, controls, _unit_cost, dt, scheme)
+    p, N = u.shape[0], nodes.shape[0]
+    inside = _evaluate(_vectorised(target, "target", (len(axes),)), "target", (N,), nodes) > 0
+    if not inside.any():
+        raise ValueError("the target contains no grid node: enlarge it or refine the grid")
+    V = np.zeros(N)
+    iterations, converged = 0, False
+    while not converged and iterations < max_iter:
+        V_new = np.minimum(max_time, (costs + W @ V).reshape(p, N).min(axis=0))
+        V_new[inside] = 0.0
+        converged = bool(np.max(np.abs(V_new - V)) <= tol)
+        V, iterations = V_new, iterations + 1
+    V[V >= max_time] = np.inf
+    return HJBSolution(
+        grid=axes,
+        values=V.reshape(tuple(g.size for g in axes)),
+        controls=u,
+        dt=step.dt,
+        times=None,
+        history=None,
+        iterations=iterations,
+        converged=converged,
+        _step=step,
+    )

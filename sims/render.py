@@ -1,0 +1,262 @@
+"""Offscreen rendering of a plant's ``MjData`` to MP4/GIF videos and still images.
+
+``Recorder`` wraps ``mujoco.Renderer`` at 640x480 with settings that keep CPU (llvmpipe)
+rendering fast: no shadows by default and no multisampling. Polylines such as the predicted horizon
+and the reference path are drawn into the scene as capsules. ``try_make_recorder`` returns
+``(None, reason)`` instead of raising when no OpenGL context can be created, so a closed-loop run
+can carry on without video. Import ``sims`` before ``mujoco`` so that ``MUJOCO_GL`` (EGL by
+default) is set before MuJoCo picks its OpenGL backend.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import imageio.v2 as iio2
+import imageio.v3 as iio3
+import mujoco  # imported after sims/__init__.py has chosen the OpenGL backend
+import numpy as np
+
+VIDEO_FORMATS = (".mp4", ".gif")
+
+
+@dataclass(frozen=True)
+class Polyline:
+    """A polyline through ``points`` drawn as capsules of radius ``width`` (m) and colour ``rgba``.
+
+    ``points`` is (N, 3) in world coordinates, or (N, 2) for paths on the floor, lifted to
+    height ``z``; it is stored as an (N, 3) float array.
+    """
+
+    points: np.ndarray
+    rgba: tuple[float, float, float, float] = (1.0, 0.35, 0.1, 1.0)
+    width: float = 0.005
+    z: float = 0.005
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] < 2:
+            raise ValueError(f"polyline points must have shape (N >= 2, 2 or 3), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("polyline points must be finite")
+        if not (np.isfinite(self.width) and self.width > 0):
+            raise ValueError(f"polyline width must be positive, got {self.width}")
+        if pts.shape[1] == 2:
+            pts = np.column_stack([pts, np.full(len(pts), self.z)])
+        object.__setattr__(self, "points", pts)
+
+
+class _Video:
+    """A video file being written: MP4 (H.264) through imageio-ffmpeg, GIF through Pillow."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        self._mp4 = path.suffix.lower() == ".mp4"
+        if self._mp4:
+            import imageio_ffmpeg
+
+            imageio_ffmpeg.get_ffmpeg_exe()  # fail now rather than at the first frame
+            self._writer = iio2.get_writer(
+                path,
+                format="FFMPEG",
+                mode="I",
+                fps=fps,
+                codec="libx264",
+                quality=7,
+                macro_block_size=16,
+            )
+        else:
+            self._writer = iio3.imopen(path, "w", plugin="pillow")
+        self._duration_ms = 1000.0 / fps
+
+    def append(self, frame: np.ndarray) -> None:
+        """Add one (H, W, 3) uint8 frame."""
+        if self._mp4:
+            self._writer.append_data(frame)
+        else:
+            self._writer.write(frame, duration=self._duration_ms, loop=0)
+
+    def close(self) -> None:
+        """Finish the file."""
+        self._writer.close()
+
+
+def _check(
+    model: mujoco.MjModel,
+    path: str | Path | None,
+    camera: str | int | mujoco.MjvCamera,
+    size: tuple[int, int],
+    fps: float,
+) -> None:
+    """Raise ``ValueError`` for arguments that would fail whatever the OpenGL backend."""
+    if path is not None and Path(path).suffix.lower() not in VIDEO_FORMATS:
+        raise ValueError(f"video path must end in one of {VIDEO_FORMATS}, got {str(path)!r}")
+    if isinstance(camera, str):
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            cams = [model.camera(i).name for i in range(model.ncam)]
+            raise ValueError(f"no camera {camera!r} in the model; cameras: {cams}")
+    elif isinstance(camera, int) and not -1 <= camera < model.ncam:
+        raise ValueError(f"camera id {camera} is outside [-1, {model.ncam})")
+    if min(size) < 1:
+        raise ValueError(f"image size must be positive, got {size}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be positive, got {fps}")
+
+
+class Recorder:
+    """Renders ``MjData`` frames offscreen, optionally appending them to a video file.
+
+    ``model``: the plant's model; its visual settings are edited for speed (``shadowsize``,
+    ``offsamples = 0``) and its offscreen buffer is enlarged to ``width`` x ``height`` if needed.
+    ``path``: video file (``.mp4`` or ``.gif``, chosen by extension) or ``None`` for no video.
+    ``camera``: camera name, id (-1: MuJoCo's default free camera) or an ``MjvCamera``.
+    ``fps``: video frame rate. ``shadowsize``: shadow map size, 0 for no shadows (clean shadows
+    need about 2048 and cost more than half the frame rate on llvmpipe).
+    ``max_geom``: scene capacity for model geoms plus overlay capsules.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        path: str | Path | None = None,
+        *,
+        width: int = 640,
+        height: int = 480,
+        camera: str | int | mujoco.MjvCamera = "chase",
+        fps: float = 25.0,
+        shadowsize: int = 0,
+        max_geom: int = 10000,
+    ) -> None:
+        _check(model, path, camera, (width, height), fps)
+        model.vis.quality.shadowsize = shadowsize
+        model.vis.quality.offsamples = 0
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        self.camera = camera
+        self.fps = float(fps)
+        self.path = None if path is None else Path(path)
+        self.frames_rendered = 0
+        self.frames_written = 0
+        self.render_seconds = 0.0
+        self._renderer = mujoco.Renderer(model, height, width, max_geom=max_geom)
+        self._video: _Video | None = None
+        if self.path is not None:
+            try:
+                self._video = _Video(self.path, self.fps)
+            except Exception:
+                self._renderer.close()
+                raise
+
+    @property
+    def render_rate(self) -> float:
+        """Average rendering speed so far in frames per second (0 before the first frame)."""
+        return self.frames_rendered / self.render_seconds if self.render_seconds > 0 else 0.0
+
+    def render(self, data: mujoco.MjData, lines: Sequence[Polyline] = ()) -> np.ndarray:
+        """Render the current scene with overlay ``lines``; return an (H, W, 3) uint8 image."""
+        start = time.perf_counter()
+        self._renderer.update_scene(data, camera=self.camera)
+        scene = self._renderer.scene
+        for line in lines:
+            self._draw(scene, line)
+        frame = self._renderer.render()
+        self.render_seconds += time.perf_counter() - start
+        self.frames_rendered += 1
+        return frame
+
+    def capture(self, data: mujoco.MjData, lines: Sequence[Polyline] = ()) -> np.ndarray:
+        """Render a frame and append it to the video; return the frame."""
+        if self._video is None:
+            raise RuntimeError("this recorder has no video path (or is closed)")
+        frame = self.render(data, lines)
+        self._video.append(frame)
+        self.frames_written += 1
+        return frame
+
+    def snapshot(
+        self, data: mujoco.MjData, path: str | Path, lines: Sequence[Polyline] = ()
+    ) -> np.ndarray:
+        """Render a frame and write it as an image file (format by extension, e.g. PNG)."""
+        frame = self.render(data, lines)
+        iio3.imwrite(path, frame)
+        return frame
+
+    def close(self) -> None:
+        """Finish the video file and free the OpenGL context (safe to call twice)."""
+        if self._video is not None:
+            self._video.close()
+            self._video = None
+        self._renderer.close()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @staticmethod
+    def _draw(scene: mujoco.MjvScene, line: Polyline) -> None:
+        """Append ``line`` to ``scene`` as one capsule per segment."""
+        pts = line.points
+        if scene.ngeom + len(pts) - 1 > scene.maxgeom:
+            raise ValueError(
+                f"the scene has room for {scene.maxgeom - scene.ngeom} more geoms but the polyline "
+                f"has {len(pts) - 1} segments; create the recorder with a larger max_geom"
+            )
+        rgba = np.asarray(line.rgba, dtype=np.float32)
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            if np.linalg.norm(b - a) < 1e-9:
+                continue
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(
+                geom,
+                mujoco.mjtGeom.mjGEOM_CAPSULE,
+                np.zeros(3),
+                np.zeros(3),
+                np.eye(3).ravel(),
+                rgba,
+            )
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, line.width, a, b)
+            scene.ngeom += 1
+
+
+def try_make_recorder(
+    model: mujoco.MjModel,
+    path: str | Path | None = None,
+    *,
+    width: int = 640,
+    height: int = 480,
+    camera: str | int | mujoco.MjvCamera = "chase",
+    fps: float = 25.0,
+    shadowsize: int = 0,
+    max_geom: int = 10000,
+) -> tuple[Recorder | None, str]:
+    """A ``Recorder`` (arguments as there) and ``""``, or ``None`` and why it could not be made.
+
+    Arguments that are wrong on any platform (extension, camera, size) still raise
+    ``ValueError``; failing to create an OpenGL context or a video writer becomes the reason.
+    """
+    _check(model, path, camera, (width, height), fps)
+    try:
+        recorder = Recorder(
+            model,
+            path,
+            width=width,
+            height=height,
+            camera=camera,
+            fps=fps,
+            shadowsize=shadowsize,
+            max_geom=max_geom,
+        )
+    except Exception as err:  # any backend failure (ImportError, FatalError, ...) is the reason
+        backend = getattr(getattr(mujoco, "GLContext", None), "__module__", "none")
+        env = os.environ.get("MUJOCO_GL", "<unset>")
+        reason = (
+            f"offscreen rendering unavailable (MUJOCO_GL={env}, OpenGL backend {backend}): "
+            f"{type(err).__name__}: {err}"
+        )
+        return None, reason
+    return recorder, ""

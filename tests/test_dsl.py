@@ -1,0 +1,96 @@
+"""The DSL: the lecture's four problem types as short declarations, against analytic optima."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp import OCP, sampled
+from transcription import solve
+
+
+def test_minimum_time():
+    ocp = OCP("min_time")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", 1, lb=-1, ub=1)
+    ocp.dynamics(ca.vertcat(x[1], u))
+    ocp.initial_state([1, 0])
+    ocp.final_state([0, 0])
+    ocp.minimize_time(lb=0.5, ub=5, guess=3)  # J = t_f
+    sol = solve(ocp, "collocation", N=40)
+    assert sol.T == pytest.approx(2.0, abs=1e-3)  # T* = 2 (bang-bang, one switch)
+
+
+def test_terminal_control():
+    # x' = u, |u| <= 1, J = H (x(T) - r)^2 with r out of reach: x(T) = T, J = H (r - T)^2
+    ocp = OCP("terminal")
+    x = ocp.state("x")
+    u = ocp.control("u", lb=-1, ub=1)
+    ocp.dynamics(u)
+    ocp.terminal_cost(2.0 * (x - 3.0) ** 2)
+    ocp.initial_state(0.0)
+    ocp.horizon(2.0)
+    sol = solve(ocp, "multiple_shooting", N=20)
+    assert sol.x[-1, 0] == pytest.approx(2.0, abs=1e-6)
+    assert sol.objective == pytest.approx(2.0 * 1.0**2, rel=1e-6)
+
+
+def test_minimum_effort():
+    # rest to rest over 1 m in 1 s: u* = 6 - 12 t, J* = int u^2 = 12
+    ocp = OCP("effort")
+    x = ocp.state("x", 2)
+    u = ocp.control("u")
+    ocp.dynamics(ca.vertcat(x[1], u))
+    ocp.running_cost(u**2)
+    ocp.initial_state([0, 0])
+    ocp.final_state([1, 0])
+    ocp.horizon(1.0)
+    sol = solve(ocp, "polynomial", N=20, order=1, segments=1)
+    assert sol.objective == pytest.approx(12.0, rel=1e-9)  # linear controls are exact
+    t = np.linspace(0, 1, 11)
+    np.testing.assert_allclose(sol.control(t)[:, 0], 6 - 12 * t, atol=1e-6)
+
+
+def test_tracking_time_varying_reference():
+    # x' = u tracking r(t) = sin t from x(0) = 0 = r(0): u = cos t tracks exactly, J -> 0
+    def tracking(signal):
+        ocp = OCP("tracking")
+        x = ocp.state("x")
+        u = ocp.control("u")
+        r = ocp.reference("r", signal)
+        ocp.dynamics(u)
+        ocp.running_cost((x - r) ** 2 + 1e-6 * u**2)
+        ocp.initial_state(0.0)
+        ocp.horizon(3.0)
+        return ocp
+
+    ts = np.linspace(0, 3, 301)
+    a = solve(tracking(np.sin), "collocation", N=30)
+    b = solve(tracking((ts, np.sin(ts))), "collocation", N=30)
+    assert a.objective < 1e-5
+    np.testing.assert_allclose(a.x[:, 0], np.sin(a.t), atol=1e-3)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-4)  # function vs sampled array
+    # the reference is sampled exactly at the collocation points and the terminal node
+    c = np.array(ca.collocation_points(3, "legendre"))
+    expected = np.append((np.arange(30)[:, None] + c[None, :]).ravel() / 30, 1.0)
+    np.testing.assert_allclose(a.nlp.reference_taus, np.sort(expected), atol=1e-12)
+
+
+def test_parametric_initial_state_and_parameters():
+    ocp = OCP("param")
+    x = ocp.state("x")
+    u = ocp.control("u")
+    a = ocp.parameter("a", value=-1.0)
+    ocp.dynamics(a * x + u)
+    ocp.running_cost(x**2 + u**2)
+    ocp.initial_state()  # x0 set at solve time
+    ocp.horizon(20.0)
+    J1 = solve(ocp, "multiple_shooting", N=200, x0=[1.0]).objective
+    J2 = solve(ocp, "multiple_shooting", N=200, x0=[2.0], params={"a": -1.0}).objective
+    # scalar ARE for a = -1, b = q = r = 1: p = -1 + sqrt(2); J = p x0^2
+    assert J1 == pytest.approx(np.sqrt(2) - 1, rel=1e-3)
+    assert J2 == pytest.approx(4 * J1, rel=1e-6)
+
+
+def test_sampled_signal_interpolates():
+    s = sampled([0, 1, 2], [[0, 0], [1, 2], [2, 4]])
+    np.testing.assert_allclose(s(np.array([0.5, 1.5, 3.0])), [[0.5, 1], [1.5, 3], [2, 4]])

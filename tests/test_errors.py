@@ -1,0 +1,121 @@
+"""Bad input gets a clear error naming the problem (issue 2, item 5)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp import OCP
+from ocp.library import get_problem
+from transcription import solve
+
+
+def small() -> tuple[OCP, ca.SX, ca.SX]:
+    ocp = OCP("small")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", 1, lb=-1, ub=1)
+    ocp.initial_state([1, 0])
+    ocp.horizon(2.0)
+    return ocp, x, u
+
+
+def test_missing_dynamics():
+    ocp, x, u = small()
+    ocp.running_cost(u**2)
+    with pytest.raises(ValueError, match="no dynamics"):
+        solve(ocp)
+
+
+def test_dynamics_of_wrong_shape():
+    ocp, x, u = small()
+    ocp.dynamics(ca.vertcat(x[1], u, u))
+    with pytest.raises(ValueError, match="3 entries but the OCP declares 2 states"):
+        solve(ocp)
+
+
+def test_initial_state_of_wrong_shape():
+    ocp, x, u = small()
+    with pytest.raises(ValueError, match="initial state: expected 2 values, got 3"):
+        ocp.initial_state([1, 2, 3])
+
+
+def test_non_casadi_expressions():
+    ocp, x, u = small()
+    with pytest.raises(TypeError, match="dynamics must be a CasADi expression"):
+        ocp.dynamics("x[1], u")
+    with pytest.raises(TypeError, match="MX"):
+        ocp.running_cost(ca.MX.sym("z") ** 2)
+
+
+def test_undeclared_symbol():
+    ocp, x, u = small()
+    z = ca.SX.sym("z")
+    ocp.dynamics(ca.vertcat(x[1], u * z))
+    with pytest.raises(ValueError, match=r"did not declare.*\['z'\]"):
+        solve(ocp)
+
+
+def test_inverted_bounds():
+    ocp = OCP()
+    with pytest.raises(ValueError, match=r"infeasible bounds on u\[1\]: lb = 2.0 > ub = 1.0"):
+        ocp.control("u", 2, lb=[0, 2], ub=[1, 1])
+    with pytest.raises(ValueError, match="0 < lb <= ub"):
+        ocp.free_time(3.0, 1.0)
+
+
+def test_initial_state_outside_bounds():
+    ocp = OCP()
+    ocp.state("x", 1, lb=0, ub=1)
+    u = ocp.control("u")
+    ocp.dynamics(u)
+    ocp.initial_state(2.0)
+    ocp.horizon(1.0)
+    with pytest.raises(ValueError, match=r"initial state x\[0\] = 2.0 outside \[0.0, 1.0\]"):
+        solve(ocp)
+
+
+def test_unknown_backend_and_option():
+    ocp = get_problem("linear_quadratic")
+    with pytest.raises(ValueError, match="unknown transcription 'rk45'"):
+        solve(ocp, "rk45")
+    with pytest.raises(TypeError, match="no option"):
+        solve(ocp, "collocation", degrees=3)
+    with pytest.raises(ValueError, match="degree must be an integer from 1 to 9"):
+        solve(ocp, "collocation", degree=12)
+
+
+def test_infeasible_problem_returns_a_failed_solution():
+    ocp = get_problem("min_time_double_integrator")
+    ocp.free_time(0.5, 1.5, 1.0)  # T* = 2 is out of reach
+    sol = solve(ocp, "multiple_shooting", N=20)
+    assert not sol.success
+    assert "Infeasible" in sol.status or "Restoration" in sol.status
+    assert "FAILED" in sol.summary()
+
+
+def test_nan_initial_state_and_missing_parameter():
+    ocp = OCP()
+    x = ocp.state("x")
+    u = ocp.control("u")
+    k = ocp.parameter("k")
+    ocp.dynamics(k * u)
+    ocp.running_cost(u**2 + x**2)
+    ocp.initial_state()
+    ocp.horizon(1.0)
+    with pytest.raises(ValueError, match="x0 contains NaN"):
+        solve(ocp, x0=[np.nan], params={"k": 1.0})
+    with pytest.raises(ValueError, match="parametric initial state"):
+        solve(ocp, params={"k": 1.0})
+    with pytest.raises(ValueError, match="parameter 'k' has no value"):
+        solve(ocp, x0=[1.0])
+
+
+def test_reference_with_free_time_is_rejected():
+    ocp = OCP()
+    x = ocp.state("x")
+    u = ocp.control("u")
+    r = ocp.reference("r", np.sin)
+    ocp.dynamics(u)
+    ocp.running_cost((x - r) ** 2)
+    ocp.minimize_time()
+    with pytest.raises(ValueError, match="fixed horizon"):
+        solve(ocp)
