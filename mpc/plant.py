@@ -34,3 +34,88 @@ class Plant(ABC):
     @abstractmethod
     def apply(self, u: np.ndarray, dt: float) -> np.ndarray:
         """Hold control ``u`` for ``dt`` seconds; return the measured state afterwards."""
+
+
+class ModelPlant(Plant):
+    """The OCP's own model x' = f(x, u, p, t) as a plant.
+
+    Integrated with CasADi's CVODES (rtol 1e-10) by default, or RK4 with ``substeps`` steps
+    per ``apply`` (``integrator='rk4'``, as PROBLEMS.md's plants). ``params`` overrides the
+    model parameters (a deliberate mismatch with the controller's model); ``noise_std`` adds
+    Gaussian process noise x += noise_std * sqrt(dt) * N(0, I) after each step.
+    """
+
+    def __init__(
+        self,
+        ocp,
+        params: dict | None = None,
+        integrator: str = "cvodes",
+        substeps: int = 10,
+        noise_std: float | np.ndarray = 0.0,
+        seed: int | None = 0,
+    ) -> None:
+        import casadi as ca
+
+        from ocp.problem import OCP
+
+        prob = ocp.compile() if isinstance(ocp, OCP) else ocp
+        self.prob = prob
+        self.nx, self.nu = prob.nx, prob.nu
+        self.p = prob.parameter_vector(params)
+        if integrator not in ("cvodes", "rk4"):
+            raise ValueError(f"integrator must be 'cvodes' or 'rk4', got {integrator!r}")
+        x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu)
+        t, h = ca.SX.sym("t"), ca.SX.sym("h")
+        r = np.zeros(prob.nr)  # plants do not see references
+        s = ca.SX.sym("s")  # normalised time in the step: t + s h
+        ode = h * prob.f(x, u, self.p, t + s * h, r)
+        if integrator == "cvodes":
+            dae = {"x": x, "p": ca.vertcat(u, t, h), "t": s, "ode": ode}
+            F = ca.integrator("plant", "cvodes", dae, 0.0, 1.0,
+                              {"abstol": 1e-10, "reltol": 1e-10})
+            self._step = lambda xv, uv, tv, dt: np.array(
+                F(x0=xv, p=np.concatenate([uv, [tv, dt]]))["xf"]).ravel()
+        else:
+            fs = ca.Function("f", [x, u, t, s, h], [ode])
+            xk = x
+            M = int(substeps)
+            for j in range(M):
+                s0 = j / M
+                k1 = fs(xk, u, t, s0, h)
+                k2 = fs(xk + k1 / (2 * M), u, t, s0 + 0.5 / M, h)
+                k3 = fs(xk + k2 / (2 * M), u, t, s0 + 0.5 / M, h)
+                k4 = fs(xk + k3 / M, u, t, s0 + 1.0 / M, h)
+                xk = xk + (k1 + 2 * k2 + 2 * k3 + k4) / (6 * M)
+            F = ca.Function("plant", [x, u, t, h], [xk])
+            self._step = lambda xv, uv, tv, dt: np.array(F(xv, uv, tv, dt)).ravel()
+        self.noise_std = noise_std
+        self.rng = np.random.default_rng(seed)
+        self._x = np.zeros(self.nx)
+        self._t = 0.0
+
+    def reset(self, x0: np.ndarray, t0: float = 0.0) -> np.ndarray:
+        from transcription.nlp import check_state
+
+        self._x = check_state(x0, self.nx, "plant state").copy()
+        self._t = float(t0)
+        return self.state
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    def apply(self, u: np.ndarray, dt: float) -> np.ndarray:
+        from transcription.nlp import check_state
+
+        u = np.clip(check_state(u, self.nu, "control"), self.prob.u_lb, self.prob.u_ub)
+        x = self._step(self._x, u, self._t, float(dt))
+        if np.any(self.noise_std):
+            x = x + self.noise_std * np.sqrt(dt) * self.rng.standard_normal(self.nx)
+        if not np.all(np.isfinite(x)):
+            raise RuntimeError(f"the model plant diverged at t = {self._t:.3f}: {x}")
+        self._x, self._t = x, self._t + float(dt)
+        return self.state

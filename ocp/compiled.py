@@ -42,6 +42,7 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
     stage_args, stage_names = [x, u, p, t, r], ["x", "u", "p", "t", "r"]
     f = _function("dynamics", stage_args[:4] + [r], stage_names, ca.vec(ocp.f))
     L = _function("running_cost", stage_args, stage_names, ocp.L)
+    stage_cost = _function("stage_cost", stage_args, stage_names, ocp.l)
     E = _function("terminal_cost", [x, p, T, r], ["x", "p", "T", "r"], ocp.E)
     path = ocp.path
     h = _function(
@@ -92,6 +93,7 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
         nr=r.shape[0],
         f=f,
         L=L,
+        l=stage_cost,
         E=E,
         h=h,
         h_lb=rows(path, "lb"),

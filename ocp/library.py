@@ -52,6 +52,39 @@ def cartpole_swingup(T: float = 2.0, u_max: float = 20.0, track: float | None = 
     return ocp
 
 
+@problem("cartpole_mpc")
+def cartpole_mpc(
+    N: int = 40, dt: float = 0.05, u_max: float = 20.0, track: float = 1.0,
+    soft_track: bool = True,
+) -> OCP:
+    """Cart-pole swing-up and balance by MPC: |u| <= u_max, |p| <= track, x0 a parameter.
+
+    The track limit is a soft constraint with an exact L1 penalty (weight 1e4) by default:
+    it holds exactly whenever it can, and a measured state just beyond it (model error,
+    disturbance) does not make the problem infeasible.
+
+    L = 10 (1 + cos th) + p^2 + 0.1 (p'^2 + th'^2) + 0.01 u^2 (zero only upright at p = 0,
+    invariant to the pole's winding), terminal E = 100 (1 + cos th) + 10 p^2 + p'^2 + th'^2.
+    The guess (the pole rotating to upright over the horizon, a push of 1 N) breaks the
+    symmetry of the hanging equilibrium, a stationary point of the NLP.
+    """
+    ocp = OCP("cartpole_mpc")
+    T = N * dt
+    x = ocp.state("x", 4, guess=lambda t: [0.0, np.pi * min(t / T, 1.0), 0.0, 0.0],
+                  labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"])
+    u = ocp.control("u", 1, lb=-u_max, ub=u_max, scale=u_max, guess=1.0, labels=["F [N]"])
+    ocp.dynamics(models.cartpole(x, u))
+    p, th, pd, thd = x[0], x[1], x[2], x[3]
+    ocp.running_cost(10 * (1 + ca.cos(th)) + p**2 + 0.1 * (pd**2 + thd**2) + 0.01 * u**2)
+    ocp.terminal_cost(100 * (1 + ca.cos(th)) + 10 * p**2 + pd**2 + thd**2)
+    ocp.path_constraint(p, lb=-track, ub=track, soft=soft_track, weight=1e4, name="track")
+    ocp.initial_state()
+    ocp.horizon(T)
+    ocp.meta.update(description="cart-pole swing-up by MPC with force and track limits",
+                    N=N, dt=dt, x0=np.zeros(4), track=track, u_max=u_max)
+    return ocp
+
+
 @problem("min_time_double_integrator")
 def min_time_double_integrator() -> OCP:
     """Minimum time rest to rest: x'' = u, |u| <= 1, (1, 0) -> (0, 0); T* = 2, switch at 1."""
@@ -131,11 +164,9 @@ def car_circle(
     N: int | None = 20, dt: float = 0.05, R: float = 2.0, V: float = 1.5, L: float = 0.33,
     horizon: float | None = None, parametric_x0: bool = True,
 ) -> OCP:
-    """P3 per-step OCP: track xr(t) with Q = diag(10, 10, 1, 1), R = diag(0.1, 1), P = Q.
-
-    The cost is integrated (int l dt), which equals PROBLEMS.md's sum dt * l for the
-    discretised problem up to the factor dt and the quadrature of the transcription.
-    """
+    """P3 per-step OCP: sum_k l(x_k, u_k, xr(t_k)) + (x_N - xr)' P (x_N - xr), with
+    l = (x - xr)' Q (x - xr) + (u - ur)' R (u - ur), Q = diag(10, 10, 1, 1), R = diag(0.1, 1),
+    P = Q (a stage cost at the nodes, exactly as PROBLEMS.md states it)."""
     xr_fn, ur = circle_reference(R, V, L)
     ocp = OCP("car_circle")
     x = ocp.state("x", 4, guess=xr_fn, labels=["px [m]", "py [m]", "psi [rad]", "v [m/s]"])
@@ -144,7 +175,7 @@ def car_circle(
     xr = ocp.reference("xr", xr_fn)
     ocp.dynamics(models.bicycle(x, u, L=L))
     Q, Ru = ca.DM(np.diag([10.0, 10.0, 1.0, 1.0])), ca.DM(np.diag([0.1, 1.0]))
-    ocp.running_cost((ca.bilin(Q, x - xr, x - xr) + ca.bilin(Ru, u - ur, u - ur)) / dt)
+    ocp.stage_cost(ca.bilin(Q, x - xr, x - xr) + ca.bilin(Ru, u - ur, u - ur))
     ocp.terminal_cost(ca.bilin(Q, x - xr, x - xr))
     if parametric_x0:
         ocp.initial_state()
@@ -157,10 +188,9 @@ def car_circle(
 
 @problem("quadrotor_hover")
 def quadrotor_hover(N: int = 20, dt: float = 0.05, target=(1.0, 1.0, 1.0)) -> OCP:
-    """P2 per-step OCP: hover at ``target``, Q = diag(10 x3, 1 x6, 0.1 x3), R = 1000 I, P = Q.
-
-    The running cost is divided by dt so that int l dt matches PROBLEMS.md's sum of l.
-    """
+    """P2 per-step OCP: hover at ``target`` with the stage cost sum_k l(x_k, u_k) and
+    terminal cost (x_N - xref)' P (x_N - xref), Q = diag(10 x3, 1 x6, 0.1 x3), R = 1000 I,
+    P = Q (exactly as PROBLEMS.md states it)."""
     m, g = 0.027, 9.81
     uref = m * g / 4
     xref = np.r_[target, np.zeros(9)]
@@ -170,7 +200,7 @@ def quadrotor_hover(N: int = 20, dt: float = 0.05, target=(1.0, 1.0, 1.0)) -> OC
     u = ocp.control("f", 4, lb=0.0, ub=0.15, scale=0.05, guess=uref)
     ocp.dynamics(models.quadrotor(x, u, m=m, g=g))
     Q, Ru = ca.DM(Qd), ca.DM(1000.0 * np.eye(4))
-    ocp.running_cost((ca.bilin(Q, x - xref, x - xref) + ca.bilin(Ru, u - uref, u - uref)) / dt)
+    ocp.stage_cost(ca.bilin(Q, x - xref, x - xref) + ca.bilin(Ru, u - uref, u - uref))
     ocp.terminal_cost(ca.bilin(Q, x - xref, x - xref))
     ocp.initial_state()
     ocp.horizon(N * dt)

@@ -3,6 +3,7 @@
 An ``OCP`` states the lecture's problem
 
     minimise   E(x(T), p, T) + integral_{t0}^{t0+T} L(x, u, p, t, r(t)) dt
+               [+ sum_k l(x_k, u_k, p, t_k, r(t_k)) over the grid nodes]
     subject to x' = f(x, u, p, t),
                lb_h <= h(x, u, p, t, r(t)) <= ub_h   (path constraints, h <= 0 by default),
                x(t0) = x0 (fixed or a parameter set at solve time),
@@ -134,6 +135,7 @@ class OCP:
         self.signals: dict[str, Signal] = {}
         self.f: ca.SX | None = None
         self.L: ca.SX = ca.SX(0)
+        self.l: ca.SX = ca.SX(0)
         self.E: ca.SX = ca.SX(0)
         self.path: list[Constraint] = []
         self.final: list[Constraint] = []
@@ -213,6 +215,11 @@ class OCP:
     def running_cost(self, L) -> None:
         """Add L(x, u, p, t, r) to the integrand of the cost."""
         self.L = self.L + self._scalar(L, "running cost")
+
+    def stage_cost(self, l) -> None:
+        """Add the discrete-time cost sum_{k=0}^{N-1} l(x_k, u_k, p, t_k, r_k) over the grid
+        nodes (as in discrete MPC formulations; not scaled by the interval length)."""
+        self.l = self.l + self._scalar(l, "stage cost")
 
     def terminal_cost(self, E) -> None:
         """Add E(x(T), p, T, r(T)) to the cost (use ``ocp.T`` for minimum time)."""
@@ -327,7 +334,7 @@ class OCP:
 class CompiledOCP:
     """An OCP as CasADi functions with a common signature, ready for a transcription.
 
-    f(x, u, p, t, r) -> x';  L(x, u, p, t, r);  E(x, p, T, r);
+    f(x, u, p, t, r) -> x';  L(x, u, p, t, r);  l(x, u, p, t, r) (stage cost);  E(x, p, T, r);
     h(x, u, p, t, r) with bounds [h_lb, h_ub] (soft rows flagged);  e(x, p, T) with bounds.
     """
 
@@ -338,6 +345,7 @@ class CompiledOCP:
     nr: int
     f: ca.Function
     L: ca.Function
+    l: ca.Function
     E: ca.Function
     h: ca.Function
     h_lb: np.ndarray

@@ -166,6 +166,7 @@ class Context:
         self.coefficients: list[ca.SX] = []
         self._started = False
         self._u_rows = self._rows_depending_on_u()
+        self._stage_cost = not prob.l(*prob.l.sx_in()).is_zero()
 
     # -- time, parameters, references ------------------------------------------------------
     def stage(self) -> None:
@@ -240,9 +241,13 @@ class Context:
             )
 
     def node(self, x: ca.SX, u: ca.SX | None) -> None:
-        """Record a node state (and the control of the interval it starts)."""
+        """Record a node state (and the control of the interval it starts, adding the
+        stage cost l(x_k, u_k, p, t_k, r_k))."""
         self.node_x.append(x)
         if u is not None:
+            if self._stage_cost:
+                tau = self.tau(len(self.node_u), 0.0)
+                self.add_cost(self.prob.l(x, u, self.p, self.time(tau), self.reference(tau)))
             self.node_u.append(u)
 
     def fine(self, tau: float, x: ca.SX, u: ca.SX) -> None:

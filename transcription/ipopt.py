@@ -45,7 +45,11 @@ def solver_options(options: dict | None, verbose: bool = False) -> dict:
 
 
 class IpoptSolver:
-    """Ipopt on an NLP: ``solve(p, w0, lam_x0, lam_g0)`` never raises a CasADi error."""
+    """Ipopt on an NLP: ``solve(p, w0, lam_x0, lam_g0)`` never raises a CasADi error.
+
+    Success is Ipopt's 'Solve_Succeeded' or 'Solved_To_Acceptable_Level' (its acceptable
+    tolerances, 'acceptable_tol' and friends); the status string tells them apart.
+    """
 
     def __init__(self, nlp: NLP, options: dict | None = None, verbose: bool = False) -> None:
         self.nlp = nlp
@@ -88,7 +92,8 @@ class IpoptSolver:
             g=np.array(out["g"]).ravel(),
             lam_x=np.array(out["lam_x"]).ravel(),
             lam_g=np.array(out["lam_g"]).ravel(),
-            success=bool(stats.get("success", False)),
+            success=bool(stats.get("success", False))
+            or stats.get("return_status") == "Solved_To_Acceptable_Level",
             status=str(stats.get("return_status", "unknown")),
             iterations=int(stats.get("iter_count", 0)),
             solve_time=elapsed,

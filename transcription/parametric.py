@@ -40,6 +40,8 @@ class PolynomialControl(Transcription):
     """Controls as polynomials of ``order`` on ``segments`` pieces, states by RK integration.
 
     ``N`` is the number of integration intervals and must be a multiple of ``segments``.
+    ``shooting='multiple'`` adds the states at the segment starts as variables with gap
+    constraints (better conditioned for unstable systems and long horizons).
     """
 
     def __init__(
@@ -51,8 +53,12 @@ class PolynomialControl(Transcription):
         basis: str = "bernstein",
         integrator: RungeKutta | str = "rk4",
         substeps: int = 1,
+        shooting: str = "single",
     ) -> None:
         super().__init__(N, grid)
+        if shooting not in ("single", "multiple"):
+            raise ValueError(f"shooting must be 'single' or 'multiple', got {shooting!r}")
+        self.shooting = shooting
         if basis not in ("bernstein", "chebyshev"):
             raise ValueError(f"basis must be 'bernstein' or 'chebyshev', got {basis!r}")
         if not isinstance(order, (int, np.integer)) or order < 0:
@@ -94,9 +100,13 @@ class PolynomialControl(Transcription):
         guess[:] = pr.u_guess if bernstein else 0.0
         if not bernstein:
             guess[0] = pr.u_guess
+        multiple = self.shooting == "multiple"
         for j in range(self.segments):
             ctx.stage()
-            if j == 0 and pr.x0 is None and not pr.x0_parametric:
+            if j == 0 and multiple:
+                x = ctx.state(0.0, free=True)
+                ctx.initial_condition(x)
+            elif j == 0 and pr.x0 is None and not pr.x0_parametric:
                 x = ctx.state(0.0)
             a, b = self._segment_bounds(j)
             scale = np.tile(pr.u_scale, n1)
@@ -112,7 +122,7 @@ class PolynomialControl(Transcription):
                 def u_at(s: float, k=k, A=A, a=a, b=b) -> ca.SX:
                     return self._u(A, (ctx.tau(k, s) - a) / (b - a))
 
-                if k:
+                if k and not (multiple and k == j * self._per_segment):
                     ctx.state_bounds(x, tk)
                 ctx.path(x, u_at(0.0), tk, first=k == 0)
                 if not bernstein:
@@ -125,8 +135,13 @@ class PolynomialControl(Transcription):
                 for s, xs in subs[:-1]:
                     ctx.fine(ctx.tau(k, s), xs, u_at(s))
                 x = x_next
+            if multiple:
+                x_end = x
+                x = ctx.state(b, defer=True)
+                ctx.gap(x, x_end, b)
         ctx.terminal_stage(x, u_at(1.0))
-        ctx.state_bounds(x, 1.0)
+        if not multiple:
+            ctx.state_bounds(x, 1.0)
 
     def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
         pieces = []

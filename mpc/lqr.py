@@ -1,0 +1,151 @@
+"""Linear-quadratic regulators from the Riccati equations (scipy), and linearisation.
+
+Continuous:   P A + A'P - P B R^-1 B'P + Q = 0,            K = R^-1 B'P,  u = -K x.
+Discrete:     P = A'PA - (A'PB + S)(R + B'PB)^-1 (B'PA + S') + Q,  K = (R + B'PB)^-1 (B'PA + S').
+Finite horizon: -P' = P A + A'P - P B R^-1 B'P + Q, P(T) = Qf (integrated backward), or the
+discrete recursion P_k from P_N = Qf.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
+
+from ocp.problem import OCP, CompiledOCP
+
+
+def continuous_lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) of the infinite-horizon continuous LQR."""
+    A, B, Q, R = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, Q, R))
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P), P
+
+
+def discrete_lqr(A, B, Q, R, S=None) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) of the infinite-horizon discrete LQR with stage cost x'Qx + 2x'Su + u'Ru."""
+    A, B, Q, R = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, Q, R))
+    S = np.zeros((A.shape[0], B.shape[1])) if S is None else np.asarray(S, float)
+    P = solve_discrete_are(A, B, Q, R, s=S)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + S.T)
+    return K, P
+
+
+def discretize(A, B, Q, R, dt: float) -> tuple[np.ndarray, ...]:
+    """Exact zero-order-hold discretisation of x' = Ax + Bu with the sampled cost.
+
+    Returns (Ad, Bd, Qd, Rd, Sd) such that over one interval with u held,
+    x+ = Ad x + Bd u and int_0^dt x'Qx + u'Ru dt = x'Qd x + 2 x'Sd u + u'Rd u
+    (Van Loan's block matrix exponential).
+    """
+    A, B, Q, R = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, Q, R))
+    n, m = B.shape
+    F = np.zeros((n + m, n + m))
+    F[:n, :n], F[:n, n:] = A, B
+    W = np.zeros((n + m, n + m))
+    W[:n, :n], W[n:, n:] = Q, R
+    # Van Loan: expm([[-F', W], [0, F]] dt) = [[., G12], [0, G22]]; M = G22' G12
+    big = np.zeros((2 * (n + m), 2 * (n + m)))
+    big[: n + m, : n + m] = -F.T
+    big[: n + m, n + m :] = W
+    big[n + m :, n + m :] = F
+    E = expm(big * dt)
+    G22 = E[n + m :, n + m :]
+    M = G22.T @ E[: n + m, n + m :]
+    M = 0.5 * (M + M.T)
+    return G22[:n, :n], G22[:n, n:], M[:n, :n], M[n:, n:], M[:n, n:]
+
+
+@dataclass
+class FiniteHorizonLQR:
+    """Time-varying gains K(t) = R^-1 B' P(t) from the differential Riccati equation."""
+
+    times: np.ndarray
+    P: np.ndarray
+    K: np.ndarray
+
+    def gain(self, t: float) -> np.ndarray:
+        """K(t), linearly interpolated between the stored times."""
+        i = int(np.clip(np.searchsorted(self.times, t) - 1, 0, len(self.times) - 2))
+        a = np.clip((t - self.times[i]) / (self.times[i + 1] - self.times[i]), 0.0, 1.0)
+        return (1 - a) * self.K[i] + a * self.K[i + 1]
+
+
+def finite_horizon_lqr(A, B, Q, R, Qf, T: float, samples: int = 201) -> FiniteHorizonLQR:
+    """Integrate -P' = PA + A'P - PBR^-1B'P + Q backward from P(T) = Qf (rtol 1e-10)."""
+    A, B, Q, R, Qf = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, Q, R, Qf))
+    n = A.shape[0]
+    Rinv_Bt = np.linalg.solve(R, B.T)
+
+    def rhs(t, p):
+        P = p.reshape(n, n)
+        return -(P @ A + A.T @ P - P @ B @ Rinv_Bt @ P + Q).ravel()
+
+    ts = np.linspace(T, 0.0, samples)
+    out = solve_ivp(rhs, (T, 0.0), Qf.ravel(), t_eval=ts, rtol=1e-10, atol=1e-12)
+    P = out.y.T.reshape(-1, n, n)[::-1]
+    K = np.einsum("ij,tjk->tik", Rinv_Bt, P)
+    return FiniteHorizonLQR(ts[::-1], P, K)
+
+
+def discrete_riccati_recursion(A, B, Q, R, Qf, N: int, S=None):
+    """P_N = Qf, P_k from the discrete Riccati recursion; returns (K_0..K_{N-1}, P_0..P_N)."""
+    A, B, Q, R, Qf = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, Q, R, Qf))
+    S = np.zeros((A.shape[0], B.shape[1])) if S is None else np.asarray(S, float)
+    P = [Qf]
+    Ks = []
+    for _ in range(N):
+        Pn = P[0]
+        K = np.linalg.solve(R + B.T @ Pn @ B, B.T @ Pn @ A + S.T)
+        P.insert(0, Q + A.T @ Pn @ A - (A.T @ Pn @ B + S) @ K)
+        Ks.insert(0, K)
+    return np.array(Ks), np.array(P)
+
+
+def linearize(ocp: OCP | CompiledOCP, x_ref, u_ref, params: dict | None = None, t: float = 0.0):
+    """A = df/dx, B = df/du at (x_ref, u_ref); Q = 1/2 d2L/dx2, R = 1/2 d2L/du2 of the
+    running cost (and of the stage cost, divided by nothing: returned separately)."""
+    prob = ocp.compile() if isinstance(ocp, OCP) else ocp
+    x = ca.SX.sym("x", prob.nx)
+    u = ca.SX.sym("u", prob.nu)
+    p = prob.parameter_vector(params)
+    r = np.zeros(prob.nr) if not prob.nr else prob.reference_samples(np.array([t]))[0]
+    f = prob.f(x, u, p, t, r)
+    L = prob.L(x, u, p, t, r)
+    l = prob.l(x, u, p, t, r)
+    fn = ca.Function(
+        "lin", [x, u],
+        [ca.jacobian(f, x), ca.jacobian(f, u), ca.hessian(L, x)[0], ca.hessian(L, u)[0],
+         ca.jacobian(ca.gradient(L, x), u), ca.hessian(l, x)[0], ca.hessian(l, u)[0],
+         ca.jacobian(ca.gradient(l, x), u)],
+    )
+    out = [np.array(v) for v in fn(np.asarray(x_ref, float), np.asarray(u_ref, float))]
+    A, B = out[0], out[1]
+    Q, R, S = 0.5 * out[2], 0.5 * out[3], 0.5 * out[4]
+    Ql, Rl, Sl = 0.5 * out[5], 0.5 * out[6], 0.5 * out[7]
+    return Linearization(A, B, Q, R, S, Ql, Rl, Sl)
+
+
+@dataclass
+class Linearization:
+    """x' = A dx + B du; running cost dx'Q dx + 2 dx'S du + du'R du; stage cost Ql, Rl, Sl."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    S: np.ndarray
+    Ql: np.ndarray
+    Rl: np.ndarray
+    Sl: np.ndarray
+
+    def discrete(self, dt: float) -> tuple[np.ndarray, ...]:
+        """(Ad, Bd, Qd, Rd, Sd) of the sampled-data problem with interval dt: the integrated
+        running cost (exact ZOH, cross terms S of L ignored only if zero) plus the stage cost."""
+        if np.any(self.S):
+            raise ValueError("linearize: running costs with x-u cross terms are not supported")
+        Ad, Bd, Qd, Rd, Sd = discretize(self.A, self.B, self.Q, self.R, dt)
+        return Ad, Bd, Qd + self.Ql, Rd + self.Rl, Sd + self.Sl
