@@ -16,6 +16,9 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from ocp.problem import OCP, CompiledOCP
+from transcription.nlp import check_state
+
+from .controller import Controller, StepInfo
 
 
 def continuous_lqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
@@ -149,3 +152,54 @@ class Linearization:
             raise ValueError("linearize: running costs with x-u cross terms are not supported")
         Ad, Bd, Qd, Rd, Sd = discretize(self.A, self.B, self.Q, self.R, dt)
         return Ad, Bd, Qd + self.Ql, Rd + self.Rl, Sd + self.Sl
+
+
+class LQR(Controller):
+    """u = u_ref - K (x - x_ref), clipped to the control bounds; K may vary with time.
+
+    ``LQR.from_ocp(ocp, target, dt, kind)`` linearises the OCP at ``target = (x_ref, u_ref)``:
+    'continuous' (algebraic Riccati, K = R^-1 B'P), 'discrete' (the sampled-data problem with
+    period dt, DARE) or 'finite' (differential Riccati over the OCP's horizon, K(t)).
+    """
+
+    def __init__(self, K, x_ref, u_ref, dt: float, u_lb=None, u_ub=None, P=None,
+                 schedule: FiniteHorizonLQR | None = None) -> None:
+        self.K = np.atleast_2d(np.asarray(K, float))
+        self.nu, self.nx = self.K.shape
+        self.x_ref = np.asarray(x_ref, float).ravel()
+        self.u_ref = np.asarray(u_ref, float).ravel()
+        self.dt = float(dt)
+        self.u_lb = np.full(self.nu, -np.inf) if u_lb is None else np.asarray(u_lb, float)
+        self.u_ub = np.full(self.nu, np.inf) if u_ub is None else np.asarray(u_ub, float)
+        self.P = P
+        self.schedule = schedule
+        self.last = StepInfo()
+
+    @classmethod
+    def from_ocp(cls, ocp, target, dt: float, kind: str = "discrete", params=None) -> LQR:
+        prob = ocp.compile() if isinstance(ocp, OCP) else ocp
+        x_ref = check_state(target[0], prob.nx, "target state")
+        u_ref = check_state(target[1], prob.nu, "target control")
+        lin = linearize(prob, x_ref, u_ref, params)
+        bounds = dict(u_lb=prob.u_lb, u_ub=prob.u_ub)
+        if kind == "continuous":
+            K, P = continuous_lqr(lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt)
+            return cls(K, x_ref, u_ref, dt, P=P, **bounds)
+        if kind == "discrete":
+            K, P = discrete_lqr(*lin.discrete(dt))
+            return cls(K, x_ref, u_ref, dt, P=P, **bounds)
+        if kind == "finite":
+            T = float(prob.time)
+            x = ca.SX.sym("x", prob.nx)
+            p = prob.parameter_vector(params)
+            Qf = np.array(ca.evalf(ca.substitute(
+                0.5 * ca.hessian(prob.E(x, p, T, np.zeros(prob.nr)), x)[0], x, ca.DM(x_ref))))
+            sched = finite_horizon_lqr(lin.A, lin.B, lin.Q, lin.R, Qf, T)
+            return cls(sched.K[0], x_ref, u_ref, dt, schedule=sched, **bounds)
+        raise ValueError(f"kind must be 'continuous', 'discrete' or 'finite', got {kind!r}")
+
+    def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
+        x = check_state(x, self.nx, "measured state")
+        K = self.K if self.schedule is None else self.schedule.gain(t)
+        u = self.u_ref - K @ (x - self.x_ref)
+        return np.clip(u, self.u_lb, self.u_ub)

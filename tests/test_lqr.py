@@ -1,0 +1,104 @@
+"""LQR: Riccati solutions against analytic values, quadrature and the direct method."""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad_vec
+from scipy.linalg import expm
+
+from mpc import ModelPlant, closed_loop
+from mpc.lqr import (
+    LQR,
+    continuous_lqr,
+    discrete_lqr,
+    discrete_riccati_recursion,
+    discretize,
+    finite_horizon_lqr,
+    linearize,
+)
+from ocp.library import get_problem
+from transcription import solve
+
+LQ = get_problem("linear_quadratic").meta
+
+
+def test_scalar_continuous_lqr_is_analytic():
+    # x' = a x + b u, cost q x^2 + r u^2: p = r (a + sqrt(a^2 + b^2 q / r)) / b^2
+    a, b, q, r = 0.5, 2.0, 3.0, 0.7
+    K, P = continuous_lqr([[a]], [[b]], [[q]], [[r]])
+    p = r * (a + np.sqrt(a**2 + b**2 * q / r)) / b**2
+    assert P[0, 0] == pytest.approx(p, rel=1e-12)
+    assert K[0, 0] == pytest.approx(b * p / r, rel=1e-12)
+
+
+def test_discretisation_against_quadrature():
+    A, B, Q, R, dt = LQ["A"], LQ["B"], LQ["Q"], LQ["R"], 0.3
+    Ad, Bd, Qd, Rd, Sd = discretize(A, B, Q, R, dt)
+    np.testing.assert_allclose(Ad, expm(A * dt), atol=1e-12)
+    Bq = quad_vec(lambda s: expm(A * s) @ B, 0, dt, epsabs=1e-13)[0]
+    np.testing.assert_allclose(Bd, Bq, atol=1e-12)
+
+    def integrand(s):  # z(s) = [Phi(s), Gamma(s)] maps [x0; u] to x(s)
+        Phi = expm(A * s)
+        Gam = quad_vec(lambda r: expm(A * r) @ B, 0, s, epsabs=1e-13)[0] if s > 0 else 0 * B
+        M = np.hstack([Phi, Gam])
+        return M.T @ Q @ M
+
+    Mq = quad_vec(integrand, 0, dt, epsabs=1e-12)[0]
+    np.testing.assert_allclose(Qd, Mq[:2, :2], atol=1e-10)
+    np.testing.assert_allclose(Sd, Mq[:2, 2:], atol=1e-10)
+    np.testing.assert_allclose(Rd, Mq[2:, 2:] + R * dt, atol=1e-10)
+
+
+def test_discrete_recursion_converges_to_the_dare():
+    Ad, Bd, Qd, Rd, Sd = discretize(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], 0.1)
+    K, P = discrete_lqr(Ad, Bd, Qd, Rd, Sd)
+    Ks, Ps = discrete_riccati_recursion(Ad, Bd, Qd, Rd, np.zeros((2, 2)), 400, Sd)
+    np.testing.assert_allclose(Ps[0], P, atol=1e-9)
+    np.testing.assert_allclose(Ks[0], K, atol=1e-9)
+    assert np.all(np.abs(np.linalg.eigvals(Ad - Bd @ K)) < 1)
+
+
+def test_finite_horizon_riccati_matches_the_direct_method():
+    ocp = get_problem("linear_quadratic")
+    sched = finite_horizon_lqr(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], LQ["Qf"], LQ["T"])
+    J = LQ["x0"] @ sched.P[0] @ LQ["x0"]
+    sol = solve(ocp, "polynomial", N=50, order=3, segments=10)
+    assert sol.objective == pytest.approx(J, rel=1e-5)
+    # and its gain is the optimal feedback at t = 0: u*(0) = -K(0) x0
+    np.testing.assert_allclose(sol.control(0.0), -sched.gain(0.0) @ LQ["x0"], atol=2e-3)
+
+
+def test_linearisation_of_the_quadrotor_at_hover():
+    ocp = get_problem("quadrotor_hover")
+    m = ocp.meta
+    lin = linearize(ocp, m["xref"], m["uref"])
+    # hover: z'' = sum(df)/m, x'' = g theta, y'' = -g phi
+    assert lin.A[3, 7] == pytest.approx(9.81) and lin.A[4, 6] == pytest.approx(-9.81)
+    np.testing.assert_allclose(lin.B[5], np.full(4, 1 / 0.027))
+    np.testing.assert_allclose(lin.Ql, m["Q"])
+    np.testing.assert_allclose(lin.Rl, m["R"])
+
+
+@pytest.mark.parametrize("kind, dt", [("discrete", 0.05), ("continuous", 0.005)])
+def test_lqr_controller_stabilises_the_quadrotor(kind, dt):
+    ocp = get_problem("quadrotor_hover")
+    m = ocp.meta
+    ctrl = LQR.from_ocp(ocp, (m["xref"], m["uref"]), dt=dt, kind=kind)
+    plant = ModelPlant(ocp)
+    plant.reset(np.r_[0.8, 1.2, 0.9, np.zeros(9)])
+    tr = closed_loop(ctrl, plant, duration=6.0)
+    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 1e-3
+    assert np.all((tr.u >= 0) & (tr.u <= 0.15))
+
+
+def test_finite_horizon_lqr_controller_reproduces_the_riccati_cost():
+    ocp = get_problem("linear_quadratic")
+    ctrl = LQR.from_ocp(ocp, (np.zeros(2), np.zeros(1)), dt=0.001, kind="finite")
+    plant = ModelPlant(ocp)
+    plant.reset(LQ["x0"])
+    tr = closed_loop(ctrl, plant, steps=3000)
+    x, u = tr.x[:-1], tr.u
+    J = 0.001 * np.sum(np.einsum("ki,ij,kj->k", x, LQ["Q"], x) + LQ["R"][0, 0] * u[:, 0] ** 2)
+    J += tr.x[-1] @ LQ["Qf"] @ tr.x[-1]
+    J_opt = LQ["x0"] @ ctrl.schedule.P[0] @ LQ["x0"]
+    assert J == pytest.approx(J_opt, rel=2e-3)  # sampled at 1 kHz

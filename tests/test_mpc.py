@@ -1,0 +1,261 @@
+"""Receding-horizon control (issue 3) against independent references."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from mpc import MPC, ModelPlant, closed_loop
+from mpc.ilqr import ILQR
+from mpc.lqr import discrete_lqr, discretize
+from ocp import OCP, models
+from ocp.library import get_problem
+from transcription import solve
+
+LQ = get_problem("linear_quadratic").meta
+
+
+def lq_ocp(N: int, dt: float) -> OCP:
+    ocp = OCP("lq")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", 1)
+    ocp.dynamics(models.linear(x, u, LQ["A"], LQ["B"]))
+    ocp.running_cost(ca.bilin(ca.DM(LQ["Q"]), x, x) + ca.bilin(ca.DM(LQ["R"]), u, u))
+    ocp.initial_state()
+    ocp.horizon(N * dt)
+    return ocp
+
+
+# Backends that represent the sampled-data LQ problem exactly: held controls with an
+# accurate integrator (RK4 with 20 substeps: 1e-11), or collocation (Gauss/Radau of degree
+# 3-5 integrate the linear flow to ~1e-10). Polynomial controls of order >= 1 are a
+# different, richer control family, so their first control is not the LQR law.
+EXACT = [
+    ("multiple_shooting", {"substeps": 20}),
+    ("single_shooting", {"substeps": 20}),
+    ("piecewise_constant", {"segments": 10, "substeps": 20}),
+    ("polynomial", {"order": 0, "segments": 10, "substeps": 20, "shooting": "multiple"}),
+    ("collocation", {"degree": 3}),
+    ("collocation", {"degree": 5, "scheme": "radau"}),
+]
+
+
+@pytest.mark.parametrize("backend", EXACT, ids=lambda b: b[0] + str(b[1].get("degree", "")))
+def test_unconstrained_mpc_with_lqr_terminal_cost_is_the_lqr_law(backend):
+    dt, N = 0.1, 10
+    # reference: scipy's DARE on the exact zero-order-hold discretisation (expm)
+    K, _ = discrete_lqr(*discretize(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], dt))
+    ctrl = MPC(lq_ocp(N, dt), backend[0], N=N, dt=dt, terminal_cost="lqr",
+               target=(np.zeros(2), np.zeros(1)), **backend[1])
+    for x0 in ([1.0, -0.5], [-0.3, 2.0]):
+        u = ctrl.step(np.array(x0), 0.0)
+        np.testing.assert_allclose(u, -K @ np.array(x0), atol=1e-6)
+
+
+def test_without_terminal_cost_a_short_horizon_is_not_lqr():
+    dt, N = 0.1, 3
+    K, _ = discrete_lqr(*discretize(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], dt))
+    u = MPC(lq_ocp(N, dt), "multiple_shooting", N=N, dt=dt).step(np.array([1.0, -0.5]))
+    assert abs(u[0] - (-K @ [1.0, -0.5])[0]) > 1e-3
+
+
+CARTPOLE = [
+    ("multiple_shooting", {}),
+    ("single_shooting", {}),
+    ("collocation", {"degree": 3, "scheme": "radau"}),
+    ("piecewise_constant", {"segments": 40}),
+    ("polynomial", {"order": 2, "segments": 10, "shooting": "multiple"}),
+]
+
+
+@pytest.mark.parametrize("backend", CARTPOLE, ids=lambda b: b[0])
+def test_cartpole_swing_up_closed_loop(backend):
+    ocp = get_problem("cartpole_mpc", u_max=20.0, track=1.0)
+    ctrl = MPC(ocp, backend[0], N=40, dt=0.05, **backend[1])
+    plant = ModelPlant(ocp)  # CVODES at 1e-10, not the controller's RK4
+    plant.reset(np.zeros(4))
+    trace = closed_loop(ctrl, plant, steps=110)
+    th = trace.x[:, 1]
+    # upright (cos th = -1, any winding) and at rest over the last second
+    assert np.all(np.cos(th[-20:]) < -0.999), np.cos(th[-20:])
+    assert np.all(np.abs(trace.x[-20:, 2:]) < 0.05)
+    assert np.all(np.abs(trace.u) <= 20.0 + 1e-9)
+    # the soft track limit is an exact penalty: it holds at the plan's nodes to solver
+    # tolerance; the plant (CVODES) departs from the RK4 prediction by ~1e-5 per step
+    assert np.max(np.abs(trace.x[:, 0])) <= 1.0 + 1e-4
+    assert np.all(trace.plans[:, 1:, 0] <= 1.0 + 1e-6)
+    assert trace.fallback.sum() <= 2
+
+
+def test_warm_start_halves_the_median_iterations():
+    ocp = get_problem("car_circle")
+    medians = {}
+    for warm in (False, True):
+        ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, warm_start=warm)
+        plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+        plant.reset(np.zeros(4))
+        trace = closed_loop(ctrl, plant, steps=100)
+        assert trace.success.all()
+        medians[warm] = float(np.median(trace.iterations))
+    print(f"median Ipopt iterations per step: cold {medians[False]}, warm {medians[True]}")
+    assert medians[True] * 2 <= medians[False]
+
+
+def test_p3_closed_loop_cost_matches_the_reference():
+    # PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
+    ocp = get_problem("car_circle")
+    m = ocp.meta
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
+    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+    plant.reset(np.zeros(4))
+    tr = closed_loop(ctrl, plant, steps=200, reference=m["xr"])
+    dx, du = tr.x[:-1] - m["xr"](tr.t[:-1]), tr.u - m["ur"]
+    J = np.einsum("ki,ij,kj->", dx, m["Q"], dx) + np.einsum("ki,ij,kj->", du, m["R"], du)
+    assert J == pytest.approx(607.876, abs=2e-3)
+    late = tr.t >= 5.0
+    assert np.max(np.linalg.norm(tr.x[late, :2] - tr.ref[late, :2], axis=1)) < 0.1
+    assert np.max(np.abs(np.linalg.norm(tr.x[late, :2], axis=1) - 2.0)) < 0.05
+
+
+def test_the_nlp_and_solver_are_built_once(monkeypatch):
+    built = []
+    real = ca.nlpsol
+    monkeypatch.setattr(ca, "nlpsol", lambda *a, **k: built.append(a[0]) or real(*a, **k))
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "collocation", N=10, dt=0.05)
+    plant = ModelPlant(ocp)
+    plant.reset(np.zeros(4))
+    closed_loop(ctrl, plant, steps=15)
+    assert len(built) == 1
+
+
+def test_reference_window_is_sampled_on_the_backend_grid():
+    ocp = get_problem("car_circle")
+    xr = ocp.meta["xr"]
+    ctrl = MPC(ocp, "collocation", N=10, dt=0.05, degree=2, scheme="radau")
+    t = 1.3
+    ctrl.step(xr(t) + np.array([0.05, -0.05, 0.02, 0.0]), t)
+    p = ctrl.parameters(np.zeros(4), t)
+    taus = ctrl.nlp.reference_taus
+    # nodes (stage cost), Radau points and the terminal node, in horizon time
+    c = np.array(ca.collocation_points(2, "radau"))
+    points = np.r_[np.arange(10) / 10, ((np.arange(10)[:, None] + c) / 10).ravel(), 1.0]
+    expected = np.unique(np.round(points, 12))
+    np.testing.assert_allclose(taus, expected, atol=1e-12)
+    samples = p[ctrl.nlp.param_slices["r"]].reshape(len(taus), 4)
+    np.testing.assert_allclose(samples, xr(t + 0.5 * taus))
+    # the plan tracks the moving reference
+    assert np.linalg.norm(ctrl.plan[1][-1, :2] - xr(t + 0.5)[:2]) < 0.7 * np.hypot(0.05, 0.05)
+
+
+def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch):
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
+    real = ctrl.solver.solve
+    calls = {"n": 0}
+
+    def flaky(*a, **k):
+        calls["n"] += 1
+        res = real(*a, **k)
+        if calls["n"] % 3 == 0:
+            res.success, res.status = False, "Forced_Failure"
+        return res
+
+    monkeypatch.setattr(ctrl.solver, "solve", flaky)
+    plant = ModelPlant(ocp)
+    plant.reset(np.zeros(4))
+    plans = []
+    tr = closed_loop(ctrl, plant, steps=30, callback=lambda i, _: plans.append(ctrl.plan))
+    assert tr.fallback.sum() == 10 and tr.steps == 30
+    for i in np.flatnonzero(tr.fallback):
+        # the applied control is the next control of the previous accepted plan
+        np.testing.assert_allclose(tr.u[i], np.clip(plans[i - 1][2][1], ocp.compile().u_lb,
+                                                    ocp.compile().u_ub))
+    assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.3)
+
+
+def test_iteration_cap_counts_as_failure_and_the_loop_runs_on():
+    ocp = get_problem("cartpole_mpc")
+    ctrl = MPC(ocp, "multiple_shooting", N=40, dt=0.05, max_iter=3)
+    plant = ModelPlant(ocp)
+    plant.reset(np.zeros(4))
+    tr = closed_loop(ctrl, plant, steps=20)
+    assert tr.steps == 20 and (~tr.success).any()
+    assert all(s in ("Maximum_Iterations_Exceeded", "Solve_Succeeded",
+                     "Solved_To_Acceptable_Level") for s in tr.status)
+    assert np.all(np.isfinite(tr.u))
+
+
+def soft_bound_ocp(soft: bool) -> OCP:
+    ocp = OCP("speed_limit")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", 1, lb=-2, ub=2)
+    ocp.dynamics(ca.vertcat(x[1], u))
+    ocp.running_cost((x[0] - 1) ** 2 + 0.1 * u**2)
+    ocp.path_constraint(x[1], lb=-1.0, ub=1.0, soft=soft, weight=1e3)
+    ocp.initial_state()
+    ocp.horizon(2.0)
+    return ocp
+
+
+def test_soft_constraints_recover_from_a_violating_state():
+    x0 = np.array([0.0, 1.6])  # the speed limit is 1: violated at the start
+    hard = MPC(soft_bound_ocp(False), "multiple_shooting", N=20)
+    hard.step(x0)
+    assert not hard.last.success  # infeasible: x1 cannot be within the limit in 0.1 s
+    ctrl = MPC(soft_bound_ocp(True), "multiple_shooting", N=20)
+    plant = ModelPlant(soft_bound_ocp(True))
+    plant.reset(x0)
+    tr = closed_loop(ctrl, plant, steps=40)
+    assert tr.success.all()
+    inside = np.flatnonzero(np.abs(tr.x[:, 1]) <= 1.0 + 1e-6)
+    assert inside[0] <= 4  # back within the limit after braking at full force
+    assert np.all(np.abs(tr.x[inside[0]:, 1]) <= 1.0 + 1e-5)
+    assert abs(tr.x[-1, 0] - 1.0) < 0.05
+
+
+def test_terminal_set_constraint():
+    dt, N = 0.1, 5
+    ctrl = MPC(lq_ocp(N, dt), "multiple_shooting", N=N, dt=dt, terminal_cost="lqr",
+               target=(np.zeros(2), np.zeros(1)), terminal_set=0.01)
+    ctrl.step(np.array([1.0, -0.5]))
+    xN = ctrl.plan[1][-1]
+    assert xN @ ctrl.P @ xN <= 0.01 + 1e-6  # active, to Ipopt tolerance
+    free = MPC(lq_ocp(N, dt), "multiple_shooting", N=N, dt=dt, terminal_cost="lqr",
+               target=(np.zeros(2), np.zeros(1)))
+    free.step(np.array([1.0, -0.5]))
+    assert free.plan[1][-1] @ free.P @ free.plan[1][-1] > 0.01
+
+
+def test_ilqr_and_nlp_mpc_reach_the_same_cost():
+    ocp = get_problem("car_circle")
+    x0 = np.array([2.1, -0.1, np.pi / 2 + 0.1, 1.2])
+    res = ILQR(ocp, N=20, dt=0.05).plan(x0)
+    sol = solve(ocp, "multiple_shooting", N=20, x0=x0)
+    assert res.converged and sol.success
+    assert res.cost == pytest.approx(sol.objective, rel=1e-2)
+    np.testing.assert_allclose(res.u, sol.u, atol=1e-3)
+
+
+def test_ilqr_in_the_loop_with_box_constrained_controls():
+    ocp = get_problem("quadrotor_hover")
+    m = ocp.meta
+    ctrl = ILQR(ocp, N=20, dt=0.05)
+    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+    plant.reset(np.zeros(12))
+    tr = closed_loop(ctrl, plant, steps=60)
+    assert np.all((tr.u >= -1e-12) & (tr.u <= 0.15 + 1e-12))
+    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 0.05
+
+
+def test_bad_input_to_the_controller():
+    with pytest.raises(ValueError, match="initial state is a parameter"):
+        MPC(get_problem("cartpole_swingup"), "multiple_shooting")
+    ctrl = MPC(get_problem("car_circle"), "multiple_shooting", N=5, dt=0.05)
+    with pytest.raises(ValueError, match="measured state contains NaN"):
+        ctrl.step(np.array([0, np.nan, 0, 0]))
+    with pytest.raises(ValueError, match="measured state must have 4 entries"):
+        ctrl.step(np.zeros(3))
+    with pytest.raises(ValueError, match="target"):
+        MPC(get_problem("car_circle"), "multiple_shooting", N=5, terminal_cost="lqr")
+    with pytest.raises(ValueError, match="path or final constraints"):
+        ILQR(get_problem("cartpole_mpc"))
