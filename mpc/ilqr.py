@@ -125,8 +125,8 @@ class ILQR(Controller):
         X, U, J = self._rollout(x0, U, t0, R, RT)
         mu = self.mu0
         times = t0 + self.dt * np.arange(N)
-        it, converged = 0, False
-        for it in range(1, self.max_iter + 1):
+        iterations, converged = 0, False
+        for iterations in range(1, self.max_iter + 1):  # noqa: B007 - the count is returned
             A, B, g, H = (np.array(v) for v in self._D(X[:-1].T, U.T, times[None, :], R))
             A = A.reshape(nx, N, nx).transpose(1, 0, 2)
             B = B.reshape(nx, N, nu).transpose(1, 0, 2)
@@ -182,7 +182,7 @@ class ILQR(Controller):
             if decrease < self.tol * max(1.0, abs(J)):
                 converged = True
                 break
-        return ILQRResult(X, U, J, it, converged)
+        return ILQRResult(X, U, J, iterations, converged)
 
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """Plan from x (warm-started by the previous plan shifted one step); apply u_0."""
