@@ -355,3 +355,60 @@ def solve_min_time(
         converged=converged,
         _step=step,
     )
+
+
+def solve_ocp(
+    ocp,
+    nodes: int = 101,
+    box: Sequence[tuple[float, float]] | None = None,
+    controls: int = 21,
+    dt: float = 0.02,
+    target_radius: float = 0.05,
+) -> HJBSolution:
+    """The HJB equation of a DSL ``OCP`` with 1 to 3 states and bounded controls.
+
+    A free-final-time OCP whose cost is E = T and whose endpoint fixes the state becomes a
+    minimum-time problem with the target |x - x_f|_inf <= ``target_radius``; a fixed-horizon
+    OCP keeps its running cost L and terminal cost E. The grid has ``nodes`` per axis over
+    ``box`` (default: the state bounds where finite, else 3 max(|x0|, 1) about 0) and the
+    control box is sampled with ``controls`` values per axis. Raises ``ValueError`` naming
+    why an OCP is out of reach (too many states, unbounded controls, path constraints).
+    """
+    from .problem import OCP
+
+    pr = ocp.compile() if isinstance(ocp, OCP) else ocp
+    if not 1 <= pr.nx <= 3:
+        raise ValueError(
+            f"HJB on a grid handles 1 to 3 states; {pr.name!r} has {pr.nx} "
+            f"({nodes}^{pr.nx} nodes: the curse of dimensionality)"
+        )
+    if not (np.all(np.isfinite(pr.u_lb)) and np.all(np.isfinite(pr.u_ub))):
+        raise ValueError("HJB needs bounded controls to sample the control set")
+    if pr.h.numel_out(0):
+        raise ValueError("HJB on a grid does not handle path constraints here")
+    p = pr.parameter_vector()
+    if box is None:
+        span = 3 * max(1.0, float(np.max(np.abs(pr.x0)))) if pr.x0 is not None else 3.0
+        box = [(lo if np.isfinite(lo) else -span, hi if np.isfinite(hi) else span)
+               for lo, hi in zip(pr.x_lb, pr.x_ub, strict=True)]
+    grid = [np.linspace(lo, hi, nodes) for lo, hi in box]
+    U = control_box(pr.u_lb, pr.u_ub, controls)
+    x, u = ca.SX.sym("x", pr.nx), ca.SX.sym("u", pr.nu)
+    r = np.zeros(pr.nr)
+    f = ca.Function("f", [x, u], [pr.f(x, u, p, 0.0, r)])
+    if pr.free_final_time:
+        T = ca.SX.sym("T")
+        E = pr.E(x, p, T, r)
+        if pr.x_final is None or not ca.is_equal(ca.simplify(E - T), ca.SX(0)) or not (
+            pr.L(x, u, p, 0.0, r).is_zero()
+        ):
+            raise ValueError("HJB handles free final time only as minimum time to a fixed state")
+        xf = pr.x_final
+        return solve_min_time(f, grid, U, dt=dt,
+                              target=lambda xs: np.all(np.abs(xs - xf) <= target_radius, axis=-1))
+    L = ca.Function("L", [x, u], [pr.L(x, u, p, 0.0, r) + pr.l(x, u, p, 0.0, r) / dt])
+    E = ca.Function("E", [x], [pr.E(x, p, float(pr.time), r)])
+    if pr.e.numel_out(0):
+        raise ValueError("HJB with a fixed horizon handles a terminal cost, not endpoint constraints")
+    return solve_finite_horizon(f, grid, U, horizon=float(pr.time), dt=dt, running_cost=L,
+                                terminal_cost=E)

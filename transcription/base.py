@@ -42,7 +42,7 @@ def parse_spec(spec: str) -> tuple[str, dict]:
     """'collocation:degree=3,scheme=radau' -> ('collocation', {'degree': 3, 'scheme': 'radau'})."""
     name, _, rest = spec.partition(":")
     options = {}
-    for item in filter(None, (s.strip() for s in rest.split(","))):
+    for item in filter(None, (s.strip() for s in _split_top_level(rest))):
         key, eq, value = item.partition("=")
         if not eq:
             raise ValueError(f"method option {item!r} in {spec!r} is not key=value")
@@ -51,6 +51,19 @@ def parse_spec(spec: str) -> tuple[str, dict]:
         except (ValueError, SyntaxError):
             options[key.strip()] = value.strip()
     return name.strip(), options
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split at commas outside brackets: 'a=1,b=(1,2)' -> ['a=1', 'b=(1,2)']."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += ch in "([{"
+        depth -= ch in ")]}"
+        if ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return parts
 
 
 def get_method(method: str | Transcription | type[Transcription], **options) -> Transcription:
