@@ -409,6 +409,8 @@ def solve_ocp(
     L = ca.Function("L", [x, u], [pr.L(x, u, p, 0.0, r) + pr.l(x, u, p, 0.0, r) / dt])
     E = ca.Function("E", [x], [pr.E(x, p, float(pr.time), r)])
     if pr.e.numel_out(0):
-        raise ValueError("HJB with a fixed horizon handles a terminal cost, not endpoint constraints")
+        raise ValueError(
+            "HJB with a fixed horizon handles a terminal cost, not endpoint constraints"
+        )
     return solve_finite_horizon(f, grid, U, horizon=float(pr.time), dt=dt, running_cost=L,
                                 terminal_cost=E)
