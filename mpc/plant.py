@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 
+import casadi as ca
 import numpy as np
+
+from ocp.problem import OCP
+from transcription.nlp import check_state
 
 
 class Plant(ABC):
@@ -54,10 +58,6 @@ class ModelPlant(Plant):
         noise_std: float | np.ndarray = 0.0,
         seed: int | None = 0,
     ) -> None:
-        import casadi as ca
-
-        from ocp.problem import OCP
-
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
         self.prob = prob
         self.nx, self.nu = prob.nx, prob.nu
@@ -94,8 +94,6 @@ class ModelPlant(Plant):
         self._t = 0.0
 
     def reset(self, x0: np.ndarray, t0: float = 0.0) -> np.ndarray:
-        from transcription.nlp import check_state
-
         self._x = check_state(x0, self.nx, "plant state").copy()
         self._t = float(t0)
         return self.state
@@ -109,8 +107,6 @@ class ModelPlant(Plant):
         return self._t
 
     def apply(self, u: np.ndarray, dt: float) -> np.ndarray:
-        from transcription.nlp import check_state
-
         u = np.clip(check_state(u, self.nu, "control"), self.prob.u_lb, self.prob.u_ub)
         x = self._step(self._x, u, self._t, float(dt))
         if np.any(self.noise_std):

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.integrate import quad_vec
 from scipy.linalg import expm
 
 from mpc import ModelPlant, closed_loop
@@ -34,19 +33,26 @@ def test_discretisation_against_quadrature():
     A, B, Q, R, dt = LQ["A"], LQ["B"], LQ["Q"], LQ["R"], 0.3
     Ad, Bd, Qd, Rd, Sd = discretize(A, B, Q, R, dt)
     np.testing.assert_allclose(Ad, expm(A * dt), atol=1e-12)
-    Bq = quad_vec(lambda s: expm(A * s) @ B, 0, dt, epsabs=1e-13)[0]
-    np.testing.assert_allclose(Bd, Bq, atol=1e-12)
+    # Gauss-Legendre quadrature (exact to ~1e-15 for these smooth integrands)
+    nodes, weights = np.polynomial.legendre.leggauss(30)
 
-    def integrand(s):  # z(s) = [Phi(s), Gamma(s)] maps [x0; u] to x(s)
-        Phi = expm(A * s)
-        Gam = quad_vec(lambda r: expm(A * r) @ B, 0, s, epsabs=1e-13)[0] if s > 0 else 0 * B
-        M = np.hstack([Phi, Gam])
+    def integral(fn, a, b):
+        s = 0.5 * (b - a) * nodes + 0.5 * (b + a)
+        return 0.5 * (b - a) * sum(w * fn(si) for w, si in zip(weights, s, strict=True))
+
+    def gamma(s):  # int_0^s e^{A r} B dr
+        return integral(lambda r: expm(A * r) @ B, 0.0, s)
+
+    np.testing.assert_allclose(Bd, gamma(dt), atol=1e-12)
+
+    def integrand(s):  # [Phi(s), Gamma(s)] maps [x0; u] to x(s)
+        M = np.hstack([expm(A * s), gamma(s)])
         return M.T @ Q @ M
 
-    Mq = quad_vec(integrand, 0, dt, epsabs=1e-12)[0]
-    np.testing.assert_allclose(Qd, Mq[:2, :2], atol=1e-10)
-    np.testing.assert_allclose(Sd, Mq[:2, 2:], atol=1e-10)
-    np.testing.assert_allclose(Rd, Mq[2:, 2:] + R * dt, atol=1e-10)
+    Mq = integral(integrand, 0.0, dt)
+    np.testing.assert_allclose(Qd, Mq[:2, :2], atol=1e-12)
+    np.testing.assert_allclose(Sd, Mq[:2, 2:], atol=1e-12)
+    np.testing.assert_allclose(Rd, Mq[2:, 2:] + R * dt, atol=1e-12)
 
 
 def test_discrete_recursion_converges_to_the_dare():

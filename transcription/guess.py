@@ -28,9 +28,10 @@ def initial_guess(nlp: NLP, x0: np.ndarray | None = None, guess=None) -> np.ndar
     if guess is not None:
         return guess_from_solution(nlp, guess, w)
     xg = state_guess(nlp, x0)
-    for s in nlp.w_slots:
-        if s.kind == "x":
-            w[s.index] = xg(s.tau) / nlp.x_scale
+    index, taus = nlp.state_slots
+    if taus.size:
+        w[index] = np.stack([xg(tau) for tau in np.unique(taus)])[
+            np.searchsorted(np.unique(taus), taus)] / nlp.x_scale
     return w
 
 

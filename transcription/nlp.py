@@ -76,6 +76,15 @@ class NLP:
     soft_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
+    def state_slots(self) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (n_slots, nx) of the state blocks in w and their times tau."""
+        if not hasattr(self, "_state_slots"):
+            xs = [s for s in self.w_slots if s.kind == "x"]
+            idx = np.array([s.index for s in xs], dtype=int).reshape(len(xs), self.x_scale.size)
+            self._state_slots = (idx, np.array([s.tau for s in xs]))
+        return self._state_slots
+
+    @property
     def nw(self) -> int:
         return self.w.shape[0]
 
