@@ -259,3 +259,14 @@ def test_bad_input_to_the_controller():
         MPC(get_problem("car_circle"), "multiple_shooting", N=5, terminal_cost="lqr")
     with pytest.raises(ValueError, match="path or final constraints"):
         ILQR(get_problem("cartpole_mpc"))
+
+
+def test_wall_time_cap_falls_back_without_stopping_the_loop():
+    ocp = get_problem("cartpole_mpc")
+    ctrl = MPC(ocp, "single_shooting", N=40, dt=0.05, max_time=1e-3)
+    plant = ModelPlant(ocp)
+    plant.reset(np.zeros(4))
+    tr = closed_loop(ctrl, plant, steps=5)
+    assert tr.steps == 5 and tr.fallback.all()
+    assert set(tr.status) == {"Maximum_WallTime_Exceeded"}
+    assert np.all(np.isfinite(tr.u)) and np.all(np.abs(tr.u) <= 20)
