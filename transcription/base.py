@@ -238,6 +238,21 @@ class Context:
         if self.prob.x0 is not None or self.prob.x0_parametric:
             self.b.constraint((x - self.x0) / ca.DM(self.prob.x_scale), 0, 0, "x0", 0.0)
 
+    def initial_node(self) -> ca.SX:
+        """Open the first stage with the state x_0 as a variable and x_0 = x0."""
+        self.stage()
+        x = self.state(0.0, free=True)
+        self.initial_condition(x)
+        return x
+
+    def interval_control(self, k: int, x: ca.SX) -> ca.SX:
+        """Open stage k (k > 0) with the held control u_k and the path constraints at t_k."""
+        if k:
+            self.stage()
+        u = self.control(self.tau(k, 0.0))
+        self.path(x, u, self.tau(k, 0.0), first=k == 0)
+        return u
+
     def gap(self, x_next: ca.SX, x_end: ca.SX, tau: float) -> None:
         """Continuity x_{k+1} - x(t_{k+1}^-) = 0, scaled by the state scale."""
         self.b.constraint((x_next - x_end) / ca.DM(self.prob.x_scale), 0, 0, "gap", tau)

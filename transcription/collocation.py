@@ -69,15 +69,10 @@ class Collocation(Transcription):
         tau_c, C, D, B = self._coef
         d = self.degree
         sc = ca.DM(ctx.prob.x_scale)
-        ctx.stage()
-        x = ctx.state(0.0, free=True)
-        ctx.initial_condition(x)
+        x = ctx.initial_node()
         for k in range(ctx.N):
-            if k:
-                ctx.stage()
             t_k = ctx.tau(k, 0.0)
-            u = ctx.control(t_k)
-            ctx.path(x, u, t_k, first=k == 0)
+            u = ctx.interval_control(k, x)
             X = [x] + [ctx.state(ctx.tau(k, tau_c[j])) for j in range(1, d + 1)]
             h = ctx.h(k)
             eqs = []

@@ -64,14 +64,9 @@ class MultipleShooting(_Shooting):
     """States and controls at the nodes, with gap constraints between intervals."""
 
     def build(self, ctx: Context) -> None:
-        ctx.stage()
-        x = ctx.state(0.0, free=True)
-        ctx.initial_condition(x)
+        x = ctx.initial_node()
         for k in range(ctx.N):
-            if k:
-                ctx.stage()
-            u = ctx.control(ctx.tau(k, 0.0))
-            ctx.path(x, u, ctx.tau(k, 0.0), first=k == 0)
+            u = ctx.interval_control(k, x)
             x_end = self._interval(ctx, k, x, u)
             x = ctx.state(ctx.tau(k + 1, 0.0), defer=True)
             ctx.gap(x, x_end, ctx.tau(k + 1, 0.0))
