@@ -95,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_solve)
     p = sub.add_parser("list", help="list problems and methods")
     p.set_defaults(func=cmd_list)
+    from sims.cli import add_sim_parser
+
+    add_sim_parser(sub)
     return parser
 
 

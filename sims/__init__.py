@@ -1,4 +1,4 @@
-"""MuJoCo plants, vehicle assets and offscreen rendering for closed-loop NMPC runs.
+"""MuJoCo plants, vehicle assets, offscreen rendering, closed-loop scenarios and ``nmpc sim``.
 
 Importing any ``sims`` module runs this file first, so the OpenGL backend is chosen before MuJoCo
 is imported (import ``sims`` before ``mujoco``): on Linux, headless EGL unless the user already

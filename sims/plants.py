@@ -523,8 +523,8 @@ class CarPlant(MujocoPlant):
       and the 0.05 s motor lag make the speed drift from the integral of ``a``, a deliberate
       source of model mismatch that the controller's feedback has to correct.
     * ``delta`` (rad) is the bicycle steering angle, sent to the two steering servos as the
-      Ackermann wheel angles (``ackermann_angles``); the servos lag by ~0.05 s and the tyres slip
-      sideways, so the yaw rate differs from ``v tan(delta) / L``.
+      Ackermann wheel angles (``ackermann_angles``); the servos lag (0.02 s, slewing at most
+      5 rad/s) and the tyres slip sideways, so the yaw rate differs from ``v tan(delta) / L``.
 
     ``u_idle`` is zero. Reset puts the car on the floor with its wheels rolling at ``v``, straight
     steering and an idle motor. Default state: at rest at the origin, facing +x.

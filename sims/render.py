@@ -2,7 +2,8 @@
 
 ``Recorder`` wraps ``mujoco.Renderer`` at 640x480 with settings that keep CPU (llvmpipe)
 rendering fast: no shadows by default and no multisampling. Polylines such as the predicted horizon
-and the reference path are drawn into the scene as capsules. ``try_make_recorder`` returns
+and the reference path are drawn into the scene as capsules, and ``Solid`` overlays (obstacles,
+gates) as translucent geoms that take no part in the physics. ``try_make_recorder`` returns
 ``(None, reason)`` instead of raising when no OpenGL context can be created, so a closed-loop run
 can carry on without video. Import ``sims`` before ``mujoco`` so that ``MUJOCO_GL`` (EGL by
 default) is set before MuJoCo picks its OpenGL backend.
@@ -48,6 +49,43 @@ class Polyline:
         if pts.shape[1] == 2:
             pts = np.column_stack([pts, np.full(len(pts), self.z)])
         object.__setattr__(self, "points", pts)
+
+
+#: ``Solid.kind`` -> MuJoCo geom type and the number of ``size`` entries it takes
+SOLIDS: dict[str, tuple[mujoco.mjtGeom, int]] = {
+    "sphere": (mujoco.mjtGeom.mjGEOM_SPHERE, 1),
+    "cylinder": (mujoco.mjtGeom.mjGEOM_CYLINDER, 2),
+    "box": (mujoco.mjtGeom.mjGEOM_BOX, 3),
+}
+
+
+@dataclass(frozen=True)
+class Solid:
+    """A shape drawn into the scene only: ``kind`` "sphere" (``size`` = radius), "cylinder"
+    (radius, half-height; axis along world z) or "box" (half-sizes x, y, z) at ``pos`` (m),
+    turned by ``yaw`` (rad) about world z, in colour ``rgba``."""
+
+    kind: str
+    pos: tuple[float, float, float]
+    size: tuple[float, ...]
+    rgba: tuple[float, float, float, float] = (0.85, 0.25, 0.2, 0.45)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SOLIDS:
+            raise ValueError(f"solid kind must be one of {sorted(SOLIDS)}, got {self.kind!r}")
+        size = tuple(float(v) for v in np.atleast_1d(self.size))
+        n = SOLIDS[self.kind][1]
+        if len(size) != n or not all(np.isfinite(v) and v > 0 for v in size):
+            raise ValueError(f"a {self.kind} needs {n} positive size(s), got {self.size!r}")
+        pos = tuple(float(v) for v in np.asarray(self.pos, dtype=float).ravel())
+        if len(pos) != 3 or not np.all(np.isfinite(pos)):
+            raise ValueError(f"solid position must be 3 finite numbers, got {self.pos!r}")
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "pos", pos)
+
+
+Overlay = Polyline | Solid
 
 
 class _Video:
@@ -155,8 +193,9 @@ class Recorder:
         """Average rendering speed so far in frames per second (0 before the first frame)."""
         return self.frames_rendered / self.render_seconds if self.render_seconds > 0 else 0.0
 
-    def render(self, data: mujoco.MjData, lines: Sequence[Polyline] = ()) -> np.ndarray:
-        """Render the current scene with overlay ``lines``; return an (H, W, 3) uint8 image."""
+    def render(self, data: mujoco.MjData, lines: Sequence[Overlay] = ()) -> np.ndarray:
+        """Render the current scene with overlays ``lines`` (polylines and solids); return an
+        (H, W, 3) uint8 image."""
         start = time.perf_counter()
         self._renderer.update_scene(data, camera=self.camera)
         scene = self._renderer.scene
@@ -167,7 +206,7 @@ class Recorder:
         self.frames_rendered += 1
         return frame
 
-    def capture(self, data: mujoco.MjData, lines: Sequence[Polyline] = ()) -> np.ndarray:
+    def capture(self, data: mujoco.MjData, lines: Sequence[Overlay] = ()) -> np.ndarray:
         """Render a frame and append it to the video; return the frame."""
         if self._video is None:
             raise RuntimeError("this recorder has no video path (or is closed)")
@@ -177,7 +216,7 @@ class Recorder:
         return frame
 
     def snapshot(
-        self, data: mujoco.MjData, path: str | Path, lines: Sequence[Polyline] = ()
+        self, data: mujoco.MjData, path: str | Path, lines: Sequence[Overlay] = ()
     ) -> np.ndarray:
         """Render a frame and write it as an image file (format by extension, e.g. PNG)."""
         frame = self.render(data, lines)
@@ -198,8 +237,23 @@ class Recorder:
         self.close()
 
     @staticmethod
-    def _draw(scene: mujoco.MjvScene, line: Polyline) -> None:
-        """Append ``line`` to ``scene`` as one capsule per segment."""
+    def _draw(scene: mujoco.MjvScene, line: Overlay) -> None:
+        """Append ``line`` to ``scene``: a solid as one geom, a polyline as one capsule per
+        segment."""
+        if isinstance(line, Solid):
+            if scene.ngeom >= scene.maxgeom:
+                raise ValueError("the scene is full; create the recorder with a larger max_geom")
+            geom_type, _ = SOLIDS[line.kind]
+            size = np.zeros(3)
+            size[: len(line.size)] = line.size
+            c, s = np.cos(line.yaw), np.sin(line.yaw)
+            mat = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            mujoco.mjv_initGeom(
+                scene.geoms[scene.ngeom], geom_type, size, np.asarray(line.pos), mat.ravel(),
+                np.asarray(line.rgba, dtype=np.float32),
+            )
+            scene.ngeom += 1
+            return
         pts = line.points
         if scene.ngeom + len(pts) - 1 > scene.maxgeom:
             raise ValueError(

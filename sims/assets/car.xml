@@ -6,8 +6,10 @@
   * Wheelbase 0.26 m, track 0.2 m, wheel radius 0.05 m, total mass 1.54 kg.
   * Steering: each front wheel sits on a knuckle with a vertical hinge (kingpin through the wheel
     centre) driven by a position servo "steer_fl" / "steer_fr" (kp 20 N m/rad, joint damping
-    1 N m s/rad, armature 0.01 kg m^2: a ~0.05 s lag, torque limit 1 N m, range +-0.6 rad). The
-    plant maps a bicycle steering angle to the two Ackermann wheel angles.
+    0.4 N m s/rad, armature 0.002 kg m^2: critically damped with a 0.02 s time constant for small
+    steps; the 2 N m torque limit caps the slew rate at 5 rad/s, 0.2 s per 60 degrees like a
+    standard RC servo; range +-0.6 rad). The plant maps a bicycle steering angle to the two
+    Ackermann wheel angles.
   * Drive: an open rear differential. The fixed tendon "rear_diff" has length
     (q_rl + q_rr) / 2 (the carrier angle), so the single motor "drive" on it puts half of its torque
     on each rear wheel while the wheels may turn at different speeds. The motor torque (N m, total
@@ -57,10 +59,10 @@
       <joint type="hinge" axis="0 1 0" damping="5e-5"/>
     </default>
     <default class="steer_joint">
-      <joint type="hinge" axis="0 0 1" range="-0.65 0.65" damping="1" armature="0.01"/>
+      <joint type="hinge" axis="0 0 1" range="-0.65 0.65" damping="0.4" armature="0.002"/>
     </default>
     <default class="steer_servo">
-      <position kp="20" ctrlrange="-0.6 0.6" forcerange="-1 1"/>
+      <position kp="20" ctrlrange="-0.6 0.6" forcerange="-2 2"/>
     </default>
   </default>
 
