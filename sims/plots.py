@@ -400,15 +400,16 @@ def summary_figure(
     controls = component_groups(trace.control_names, trace.u.shape[1] > 2, 4)
     rows = len(controls) + 2
     fig = Figure(figsize=(15, 7.5), layout="constrained")
-    grid = fig.add_gridspec(rows, 2, width_ratios=[1.1, 1])
+    # an empty middle column keeps the 3-D view's z label off the time series
+    grid = fig.add_gridspec(rows, 3, width_ratios=[1.1, 0.08, 1])
     view = fig.add_subplot(grid[:, 0], projection="3d" if d == 3 else None)
     if d == 3:
         _draw_3d(view, trace, **kw)
     else:
         _draw_topdown(view, trace, **kw)
     view.set_title("3-D view" if d == 3 else "top view")
-    first = fig.add_subplot(grid[0, 1])
-    series = [first, *(fig.add_subplot(grid[i, 1], sharex=first) for i in range(1, rows))]
+    first = fig.add_subplot(grid[0, 2])
+    series = [first, *(fig.add_subplot(grid[i, 2], sharex=first) for i in range(1, rows))]
     _draw_error(first, trace, d)
     for ax, idx in zip(series[1:-1], controls, strict=True):
         draw_controls(ax, trace, idx)
