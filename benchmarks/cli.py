@@ -97,7 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_list)
     from sims.cli import add_sim_parser
 
+    from .bench_cli import add_bench_parser
+
     add_sim_parser(sub)
+    add_bench_parser(sub)
     return parser
 
 

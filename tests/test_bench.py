@@ -1,0 +1,195 @@
+"""Tests of ``nmpc bench``: the quick matrix, the results schema, reproducibility, accuracy.
+
+The quick matrix runs once through the ``bench`` subcommand on a two-process pool; a sub-matrix
+of it (every transcription and the baseline on P3 and on Bryson-Denham, and the closed-loop
+cells, model plant and MuJoCo) is run again serially in this process and must agree with it on
+every non-timing field, exactly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+
+import pytest
+
+from benchmarks import report, schema, suite
+from benchmarks.bench_cli import add_bench_parser, matrix_from_args
+from benchmarks.cells import make_spec, run_cell
+
+FAMILIES = {"single_shooting", "multiple_shooting", "collocation", "piecewise_constant",
+            "polynomial"}
+
+
+def bench(argv: list[str]) -> int:
+    """Run ``nmpc bench ARGV`` through a parser of its own (as benchmarks/cli.py wires it)."""
+    parser = argparse.ArgumentParser(prog="nmpc")
+    add_bench_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["bench", *argv])
+    return args.func(args)
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="nmpc")
+    add_bench_parser(parser.add_subparsers(dest="command", required=True))
+    return parser.parse_args(["bench", *argv])
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    start = time.perf_counter()
+    rc = bench(["--quick", "--jobs", "2", "--out", str(out / "results.json"),
+                "--plot", str(out / "results.png"), "--report", str(out / "results.md")])
+    elapsed = time.perf_counter() - start
+    return rc, elapsed, out, suite.load(out / "results.json")
+
+
+def test_quick_runs_in_time_and_covers_the_matrix(quick):
+    rc, elapsed, out, doc = quick
+    print(f"\nnmpc bench --quick --jobs 2: {len(doc['cells'])} cells in {elapsed:.1f} s")
+    assert rc == 0
+    assert elapsed < 120
+    cells = doc["cells"]
+    assert all(c["ok"] for c in cells), [c["error"] for c in cells if not c["ok"]]
+    open_loop = [c for c in cells if c["spec"]["mode"] == "open_loop"]
+    problems = {c["spec"]["problem"] for c in open_loop}
+    assert len(problems) >= 3
+    for problem in problems:
+        families = {c["spec"]["method"].partition(":")[0] for c in open_loop
+                    if c["spec"]["problem"] == problem and c["metrics"]["success"]}
+        assert FAMILIES <= families, (problem, families)
+    mujoco = [c for c in cells if c["spec"]["problem"].startswith("mujoco:")]
+    assert mujoco and mujoco[0]["metrics"]["failed_steps"] == 0
+    assert mujoco[0]["metrics"]["tracking_rmse"] < 0.05
+    for name in ("results.csv", "results.png", "results.md", "results_pareto.png",
+                 "results_closed_loop.png"):
+        assert (out / name).stat().st_size > 0
+    assert "| best |" in (out / "results.md").read_text()
+
+
+def test_quick_reproduces_the_reference_numbers(quick):
+    cells = {c["id"]: c for c in quick[3]["cells"]}
+    p1 = cells["open_loop|cartpole_swingup|baseline|N=default"]["metrics"]
+    assert p1["objective"] == pytest.approx(53.6638, abs=1e-4)
+    assert p1["final_error"] == pytest.approx(5.0e-3, rel=0.01)
+    ms = cells["open_loop|cartpole_swingup|multiple_shooting|N=default"]["metrics"]
+    dc = cells["open_loop|cartpole_swingup|collocation:degree=3|N=default"]["metrics"]
+    assert ms["objective"] == pytest.approx(53.6638, abs=1e-4)
+    assert dc["objective"] == pytest.approx(53.6628, abs=1e-4)
+    assert dc["final_error"] < 1e-5 < ms["final_error"]
+    for method in ("baseline", "multiple_shooting"):
+        p3 = cells[f"closed_loop|car_circle|{method}|N=default"]
+        assert p3["metrics"]["closed_loop_cost"] == pytest.approx(607.876, abs=1e-3)
+        assert p3["metrics"]["check_passed"]
+    assert "vs_baseline" in cells["open_loop|car_circle|collocation:degree=3|N=default"]["timing"]
+
+
+def test_results_match_the_schema(quick):
+    doc = quick[3]
+    schema.validate(doc, use_jsonschema=False)
+    schema.validate(doc)  # jsonschema, where installed
+    broken = copy.deepcopy(doc)
+    del broken["cells"][0]["metrics"]["iterations"]
+    broken["cells"][1]["timing"]["solve_time_median"] = "fast"
+    broken["cells"][-1]["metrics"]["surprise"] = 1
+    with pytest.raises(schema.SchemaError) as err:
+        schema.validate(broken, use_jsonschema=False)
+    text = " ".join(err.value.errors)
+    assert "iterations" in text and "fast" in text and "surprise" in text
+    failed = run_cell(make_spec("open_loop", "no_such_problem", "multiple_shooting"))
+    assert not failed["ok"] and "no_such_problem" in failed["error"]
+    schema.validate({**doc, "cells": [failed]}, use_jsonschema=False)
+
+
+def test_a_second_run_agrees_on_every_non_timing_field(quick):
+    doc = quick[3]
+    again = [c for c in doc["cells"] if c["spec"]["problem"] in ("car_circle", "bryson_denham")
+             or c["spec"]["mode"] == "closed_loop"]
+    assert {c["spec"]["method"].partition(":")[0] for c in again} >= FAMILIES | {"baseline"}
+    rerun = suite.run_suite([c["spec"] for c in again], jobs=1)
+    assert suite.compare({"cells": again}, rerun, rtol=0.0, atol=0.0) == []
+    changed = copy.deepcopy(rerun)
+    changed["cells"][0]["metrics"]["iterations"] += 1
+    changed["cells"][0]["timing"]["solve_time_median"] *= 3
+    assert suite.compare(rerun, changed) == [f"cells[0].metrics.iterations: "
+                                            f"{rerun['cells'][0]['metrics']['iterations']!r} vs "
+                                            f"{changed['cells'][0]['metrics']['iterations']!r}"]
+
+
+@pytest.mark.parametrize("method", ["single_shooting", "collocation:degree=3"])
+def test_accuracy_column_catches_a_too_coarse_grid(method):
+    """Bryson-Denham's x <= 1/9 is active on [1/3, 2/3]: between the nodes of a coarse grid
+    the re-simulated state rises above it, far more than on a fine grid."""
+    coarse, fine = (run_cell(make_spec("open_loop", "bryson_denham", method, N=N, repeat=1))
+                    for N in (10, 80))
+    vc, vf = coarse["metrics"]["path_violation"], fine["metrics"]["path_violation"]
+    print(f"\n{method}: between-grid violation N=10 {vc:.2e}, N=80 {vf:.2e}")
+    assert coarse["metrics"]["success"] and fine["metrics"]["success"]
+    assert coarse["metrics"]["constraint_violation"] < 1e-6  # the grid itself sees no violation
+    assert vc > 1e-4 and vc > 50 * vf
+    assert fine["metrics"]["objective"] == pytest.approx(4.0, abs=2e-3)  # J* = 4 / (9 l)
+
+
+def test_cli_matrix_and_errors(capsys):
+    args = parse(["--problems", "bryson_denham", "--N", "10,20", "--methods",
+                  "collocation:degree=3,scheme=radau;polynomial:order=2,segments=5",
+                  "--methods", "multiple_shooting", "--solver-option", "tol=1e-10"])
+    specs = matrix_from_args(args)
+    assert [(s["method"], s["N"]) for s in specs] == [
+        (m, N) for N in (10, 20) for m in ("collocation:degree=3,scheme=radau",
+                                           "polynomial:order=2,segments=5",
+                                           "multiple_shooting")]
+    assert all(s["options"] == {"tol": 1e-10} and s["mode"] == "open_loop" for s in specs)
+    loops = matrix_from_args(parse(["--scenarios", "car_circle", "--methods", "single_shooting"]))
+    assert [(s["mode"], s["method"]) for s in loops] == [("closed_loop", "single_shooting"),
+                                                        ("closed_loop", "baseline")]
+    for bad in (["--methods", "collocation:degree=3;shooting"],
+                ["--methods", "collocation:order=3"], ["--problems", "nope"],
+                ["--scenarios", "mujoco:car/nope"]):
+        with pytest.raises(ValueError):
+            matrix_from_args(parse(bad))
+    assert bench(["--list"]) == 0
+    listing = capsys.readouterr().out
+    assert "bryson_denham" in listing and "mujoco:car/circle" in listing
+
+
+def test_missing_executor_package_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(RuntimeError, match=r"pip install 'nmpc\[ray\]'"):
+        suite.require_executor("ray")
+    with pytest.raises(ValueError):
+        suite.run_cells([], executor="slurm")
+
+
+def _small_matrix() -> list[dict]:
+    return suite.build_matrix(["bryson_denham"], ["multiple_shooting", "collocation:degree=3"],
+                              [10], repeat=1)
+
+
+@pytest.mark.parametrize("executor", ["dask", "ray"])
+def test_distributed_executor_on_a_local_cluster(executor):
+    pytest.importorskip({"dask": "dask.distributed", "ray": "ray"}[executor])
+    specs = _small_matrix()
+    local = suite.run_suite(specs)
+    remote = suite.run_suite(specs, jobs=2, executor=executor)
+    assert remote["settings"]["executor"] == executor
+    assert suite.compare(local, remote, rtol=0.0, atol=0.0) == []
+
+
+def test_best_cells_and_pareto_front(quick):
+    doc = quick[3]
+    best = report.best_ids(doc)
+    groups = report.groups(doc, "open_loop")
+    assert len([i for i in best if i.startswith("open_loop")]) == len(groups)
+    for cells in groups.values():
+        front = report.pareto_front(cells)
+        fastest = min((c for c in cells if c["metrics"]["success"]),
+                      key=lambda c: c["timing"]["solve_time_median"])
+        assert front[0]["id"] == fastest["id"]
+        pairs = zip(front, front[1:], strict=False)
+        assert all(report.accuracy(a) > report.accuracy(b) for a, b in pairs)
+    json.dumps(doc, allow_nan=False)
