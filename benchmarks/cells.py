@@ -315,16 +315,15 @@ def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
     """A ``sims.scenarios`` scenario run as ``sims.runner.run`` runs it (offset-free MPC,
     at most 100 iterations per step), with the cell's method, N and Ipopt options; the
     tracking RMSE is that of the true plant positions over the scenario's window."""
-    from mpc import MPC, closed_loop
+    from mpc import closed_loop
     from sims import runner, scenarios
 
     vehicle, name = parse_mujoco(spec["problem"])
     scn = scenarios.build(vehicle, name, scenarios.Mismatch(seed=spec["seed"]))
     N = spec["N"] or scn.N
     start = time.perf_counter()
-    mpc = MPC(scn.ocp, spec["method"], N=N, dt=scn.dt, options=_solver_options(spec),
-              max_iter=100)
-    ctrl = runner.OffsetFreeMPC(mpc, scn.disturbed)
+    ctrl = runner.make_controller(scn, spec["method"], N, options=_solver_options(spec))
+    mpc = ctrl.mpc
     build = time.perf_counter() - start
     plant = scn.plant
     plant.reset(scn.x0)
