@@ -7,7 +7,6 @@ the same subcommand on its own (``python -m sims.cli sim drone --scenario hover`
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -176,18 +175,3 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(f"{'trace':12s}{Path(args.trace).resolve()}")
     return 0
 
-
-def main(argv: list[str] | None = None) -> int:
-    """``nmpc``'s error handling around the ``sim`` subcommand alone."""
-    parser = argparse.ArgumentParser(prog="nmpc")
-    add_sim_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, TypeError) as err:
-        print(f"nmpc: error: {err}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

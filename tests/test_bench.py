@@ -17,25 +17,22 @@ import time
 import pytest
 
 from benchmarks import report, schema, suite
-from benchmarks.bench_cli import add_bench_parser, matrix_from_args
+from benchmarks.bench_cli import matrix_from_args
 from benchmarks.cells import make_spec, run_cell
+from benchmarks.cli import build_parser
+from benchmarks.cli import main as nmpc_main
 
 FAMILIES = {"single_shooting", "multiple_shooting", "collocation", "piecewise_constant",
             "polynomial"}
 
 
 def bench(argv: list[str]) -> int:
-    """Run ``nmpc bench ARGV`` through a parser of its own (as benchmarks/cli.py wires it)."""
-    parser = argparse.ArgumentParser(prog="nmpc")
-    add_bench_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["bench", *argv])
-    return args.func(args)
+    """Run ``nmpc bench ARGV`` (the console script's entry point)."""
+    return nmpc_main(["bench", *argv])
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="nmpc")
-    add_bench_parser(parser.add_subparsers(dest="command", required=True))
-    return parser.parse_args(["bench", *argv])
+    return build_parser().parse_args(["bench", *argv])
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ import imageio.v3 as iio3
 import numpy as np
 import pytest
 
+from benchmarks.cli import main as nmpc_main
 from mpc import Trace
 from sims import cli
 from sims.plants import QuadrotorPlant
@@ -135,7 +136,7 @@ def test_cli_writes_summary_video_plot_and_trace(tmp_path, capsys):
     argv = ["sim", "drone", "--scenario", "hover", "--method", "collocation", "--horizon", "20",
             "--duration", "1.5", "--video", str(video), "--plot", str(plot),
             "--trace", str(trace), "--no-progress"]
-    assert cli.main(argv) == 0
+    assert nmpc_main(argv) == 0
     out = capsys.readouterr().out
     print(out)
     for key in ("tracking", "position RMSE", "max violation", "median", "p95", "failed steps",
@@ -176,7 +177,7 @@ def test_cli_completes_and_says_why_when_no_renderer_can_be_made(tmp_path, capsy
                         lambda *a, **k: (None, "no OpenGL context (test)"))
     argv = ["sim", "car", "--duration", "0.5", "--video", str(tmp_path / "car.gif"),
             "--no-progress"]
-    assert cli.main(argv) == 0
+    assert nmpc_main(argv) == 0
     out = capsys.readouterr().out
     assert "video       not written: no OpenGL context (test)" in out
     assert "over 0.5 s of the applied controls" in out  # a run shorter than the 1 s window
@@ -190,7 +191,7 @@ def test_cli_names_the_registered_scenarios_and_formats():
 
 
 def test_cli_rejects_unknown_scenarios_and_formats(capsys):
-    assert cli.main(["sim", "car", "--scenario", "figure8", "--no-progress"]) == 2
+    assert nmpc_main(["sim", "car", "--scenario", "figure8", "--no-progress"]) == 2
     assert "unknown car scenario 'figure8'" in capsys.readouterr().err
-    assert cli.main(["sim", "car", "--video", "out.avi", "--no-progress"]) == 2
+    assert nmpc_main(["sim", "car", "--video", "out.avi", "--no-progress"]) == 2
     assert "--video must end in one of" in capsys.readouterr().err
