@@ -20,14 +20,14 @@ def closed_loop(
     dt: float | None = None,
     reference: Callable[[np.ndarray], np.ndarray] | None = None,
     progress: bool = False,
-    callback: Callable[[int, Trace], None] | None = None,
+    callback: Callable[[int, Controller], None] | None = None,
 ) -> Trace:
     """Run ``controller`` against ``plant`` from the plant's current state.
 
     ``dt`` is the control period (default the controller's interval); the run lasts
     ``steps`` periods or ``duration`` seconds. ``reference(t)`` (vectorised, (len(t), nx))
-    is recorded in the trace for tracking errors. ``callback(i, partial)`` is called after
-    each step (for rendering).
+    is recorded in the trace for tracking errors. ``callback(i, controller)`` is called after
+    step i has been applied to the plant (for rendering: ``controller.last`` holds its plan).
     """
     dt = float(controller.dt if dt is None else dt)
     if steps is None:
@@ -63,7 +63,7 @@ def closed_loop(
         if bar is not None:
             bar[0].update(bar[1], advance=1)
         if callback is not None:
-            callback(i, None)
+            callback(i, controller)
     if bar is not None:
         bar[0].stop()
     margins.append(controller.margins(x, us[-1], t))
