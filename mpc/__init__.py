@@ -1,9 +1,9 @@
 """How the loop is closed: MPC, LQR and iLQR controllers, plants, the closed loop, traces."""
 
-from .controller import Controller, StepInfo
+from .controller import Controller, Feedback, StepInfo
 from .loop import closed_loop
 from .mpc import MPC
 from .plant import ModelPlant, Plant
 from .trace import Trace
 
-__all__ = ["MPC", "Controller", "ModelPlant", "Plant", "StepInfo", "Trace", "closed_loop"]
+__all__ = ["MPC", "Controller", "Feedback", "ModelPlant", "Plant", "StepInfo", "Trace", "closed_loop"]

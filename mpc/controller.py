@@ -42,3 +42,17 @@ class Controller(ABC):
     def margins(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
         """Constraint margins (negative where violated) at (x, u, t); none by default."""
         return np.zeros(0)
+
+
+class Feedback(Controller):
+    """A state-feedback policy u = policy(x, t) as a controller (for example an HJB policy)."""
+
+    def __init__(self, policy, nx: int, nu: int, dt: float) -> None:
+        self.policy, self.nx, self.nu, self.dt = policy, nx, nu, float(dt)
+        self.last = StepInfo()
+
+    def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
+        u = np.asarray(self.policy(np.asarray(x, float), t), float).ravel()
+        if u.size != self.nu:
+            raise ValueError(f"the policy returned {u.size} controls, expected {self.nu}")
+        return u
