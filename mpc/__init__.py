@@ -6,4 +6,6 @@ from .mpc import MPC
 from .plant import ModelPlant, Plant
 from .trace import Trace
 
-__all__ = ["MPC", "Controller", "Feedback", "ModelPlant", "Plant", "StepInfo", "Trace", "closed_loop"]
+__all__ = [
+    "MPC", "Controller", "Feedback", "ModelPlant", "Plant", "StepInfo", "Trace", "closed_loop",
+]
