@@ -31,6 +31,8 @@ class Controller(ABC):
     nu: int
     dt: float
     last: StepInfo
+    #: whether the controller's warm start assumes one interval dt per step
+    shifts_by_interval: bool = False
 
     @abstractmethod
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:

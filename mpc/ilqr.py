@@ -41,6 +41,8 @@ class ILQRResult:
 class ILQR(Controller):
     """iLQR planner and receding-horizon controller for an OCP with fixed horizon N dt."""
 
+    shifts_by_interval = True
+
     def __init__(
         self,
         ocp: OCP,

@@ -30,6 +30,11 @@ def closed_loop(
     step i has been applied to the plant (for rendering: ``controller.last`` holds its plan).
     """
     dt = float(controller.dt if dt is None else dt)
+    if controller.shifts_by_interval and abs(dt - controller.dt) > 1e-9 * max(1.0, dt):
+        raise ValueError(
+            f"the control period {dt} s differs from the controller's interval "
+            f"{controller.dt} s, which its warm start shifts by each step"
+        )
     if steps is None:
         if duration is None:
             raise ValueError("closed_loop needs steps or duration")

@@ -109,8 +109,8 @@ def discrete_riccati_recursion(A, B, Q, R, Qf, N: int, S=None):
 
 
 def linearize(ocp: OCP | CompiledOCP, x_ref, u_ref, params: dict | None = None, t: float = 0.0):
-    """A = df/dx, B = df/du at (x_ref, u_ref); Q = 1/2 d2L/dx2, R = 1/2 d2L/du2 of the
-    running cost (and of the stage cost, divided by nothing: returned separately)."""
+    """A = df/dx, B = df/du at (x_ref, u_ref); Q = 1/2 d2L/dx2, R = 1/2 d2L/du2 and
+    S = 1/2 d2L/dxdu of the running cost; Ql, Rl, Sl the same of the stage cost."""
     prob = ocp.compile() if isinstance(ocp, OCP) else ocp
     x = ca.SX.sym("x", prob.nx)
     u = ca.SX.sym("u", prob.nu)
@@ -163,7 +163,8 @@ class LQR(Controller):
     """
 
     def __init__(self, K, x_ref, u_ref, dt: float, u_lb=None, u_ub=None, P=None,
-                 schedule: FiniteHorizonLQR | None = None) -> None:
+                 schedule: FiniteHorizonLQR | None = None, t0: float = 0.0) -> None:
+        self.t0 = float(t0)
         self.K = np.atleast_2d(np.asarray(K, float))
         self.nu, self.nx = self.K.shape
         self.x_ref = np.asarray(x_ref, float).ravel()
@@ -189,17 +190,20 @@ class LQR(Controller):
             K, P = discrete_lqr(*lin.discrete(dt))
             return cls(K, x_ref, u_ref, dt, P=P, **bounds)
         if kind == "finite":
+            if prob.free_final_time:
+                raise ValueError("a finite-horizon LQR needs a fixed horizon")
             T = float(prob.time)
             x = ca.SX.sym("x", prob.nx)
             p = prob.parameter_vector(params)
             Qf = np.array(ca.evalf(ca.substitute(
                 0.5 * ca.hessian(prob.E(x, p, T, np.zeros(prob.nr)), x)[0], x, ca.DM(x_ref))))
-            sched = finite_horizon_lqr(lin.A, lin.B, lin.Q, lin.R, Qf, T)
-            return cls(sched.K[0], x_ref, u_ref, dt, schedule=sched, **bounds)
+            sched = finite_horizon_lqr(lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt,
+                                       Qf, T)
+            return cls(sched.K[0], x_ref, u_ref, dt, schedule=sched, t0=prob.t0, **bounds)
         raise ValueError(f"kind must be 'continuous', 'discrete' or 'finite', got {kind!r}")
 
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         x = check_state(x, self.nx, "measured state")
-        K = self.K if self.schedule is None else self.schedule.gain(t)
+        K = self.K if self.schedule is None else self.schedule.gain(t - self.t0)
         u = self.u_ref - K @ (x - self.x_ref)
         return np.clip(u, self.u_lb, self.u_ub)

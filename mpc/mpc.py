@@ -53,6 +53,8 @@ class MPC(Controller):
     the control guess.
     """
 
+    shifts_by_interval = True
+
     def __init__(
         self,
         ocp: OCP | CompiledOCP,
@@ -77,14 +79,19 @@ class MPC(Controller):
                 "MPC needs an OCP whose initial state is a parameter: call ocp.initial_state() "
                 "without a value"
             )
-        if prob.free_final_time and dt is not None:
-            raise ValueError("dt fixes the horizon; the OCP has a free final time")
+        if prob.free_final_time and (dt is not None or terminal_cost or terminal_set):
+            raise ValueError(
+                "dt, terminal_cost and terminal_set need a fixed horizon; the OCP has a free "
+                "final time"
+            )
         if N is not None:
             method_options["N"] = N
         self.method = get_method(method, **method_options)
         if dt is not None:
             if not dt > 0:
                 raise ValueError(f"dt must be positive, got {dt}")
+            if "grid" in method_options or getattr(self.method, "_grid", None) is not None:
+                raise ValueError("give dt for a uniform grid, or a grid and the OCP's horizon")
             prob = dataclasses.replace(prob, time=self.method.N * float(dt))
         self.params = dict(params or {})
         if terminal_cost is not None or terminal_set is not None:
@@ -145,6 +152,7 @@ class MPC(Controller):
     def reset(self) -> None:
         self._w = self._lam_x = self._lam_g = None
         self._plan = None
+        self._plan_wp: tuple | None = None
         self._plan_u: np.ndarray | None = None
         self._since_plan = 0
         self.last = StepInfo()
@@ -182,6 +190,7 @@ class MPC(Controller):
             t_plan, X, U = (np.array(v) for v in nlp.trajectory(res.w, p))
             self._plan = (t_plan.ravel(), X.T, U.T)
             self._plan_u, self._since_plan = U.T, 0
+            self._plan_wp = (res.w, p)
             u = U[:, 0]
         else:
             info.fallback = True
@@ -192,13 +201,16 @@ class MPC(Controller):
         return np.clip(np.asarray(u, float).ravel(), self.prob.u_lb, self.prob.u_ub)
 
     def _fallback(self, res) -> np.ndarray:
-        """The next control of the last accepted plan, whose warm start is shifted on."""
+        """The last accepted plan's control over the coming control period (sampled at its
+        middle, held at the plan's end); its warm start is shifted on by one interval."""
         if self._plan_u is not None:
             self._since_plan += 1
             self._w = self.nlp.shift_w @ self._w
             self._lam_x = self.nlp.shift_w @ self._lam_x
             self._lam_g = self.nlp.shift_g @ self._lam_g
-            return self._plan_u[min(self._since_plan, len(self._plan_u) - 1)]
+            t_plan = self._plan[0]
+            tau = min((self._since_plan + 0.5) * self.dt / (t_plan[-1] - t_plan[0]), 1.0)
+            return np.array(self.nlp.control(*self._plan_wp, tau)).ravel()
         if np.all(np.isfinite(res.w)):
             U = np.array(self.nlp.trajectory(res.w, self._p)[2])
             if np.all(np.isfinite(U[:, 0])):

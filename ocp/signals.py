@@ -61,12 +61,13 @@ def as_signal(signal, size: int | None = None) -> Signal:
 
 def _call_vectorised(fn: Callable, t: np.ndarray, n: int) -> np.ndarray:
     """Call ``fn`` on an array of times, or time by time if it does not broadcast."""
-    try:
-        out = np.asarray(fn(t), dtype=float)
-        if out.shape == (len(t), n) or (n == 1 and out.shape == (len(t),)):
-            return out.reshape(len(t), n)
-        if out.shape == (n, len(t)):
-            return out.T
-    except (TypeError, ValueError):
-        pass
+    if len(t) != n or n == 1:  # with len(t) == n the layout would be ambiguous
+        try:
+            out = np.asarray(fn(t), dtype=float)
+            if out.shape == (len(t), n) or (n == 1 and out.shape == (len(t),)):
+                return out.reshape(len(t), n)
+            if out.shape == (n, len(t)):
+                return out.T
+        except (TypeError, ValueError):
+            pass
     return np.stack([np.atleast_1d(np.asarray(fn(float(ti)), dtype=float)) for ti in t])

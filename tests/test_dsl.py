@@ -94,3 +94,25 @@ def test_parametric_initial_state_and_parameters():
 def test_sampled_signal_interpolates():
     s = sampled([0, 1, 2], [[0, 0], [1, 2], [2, 4]])
     np.testing.assert_allclose(s(np.array([0.5, 1.5, 3.0])), [[0.5, 1], [1.5, 3], [2, 4]])
+
+
+@pytest.mark.parametrize("method", ["single_shooting", "multiple_shooting", "collocation"])
+def test_free_initial_state_keeps_its_bounds(method):
+    # x' = v, v' = u with v >= 0.5 and a cost pulling v down: v(t0) = 0.5 (and x(t0) free)
+    ocp = OCP("free_start")
+    x = ocp.state("x", 2, lb=[-10, 0.5], ub=[10, 10])
+    u = ocp.control("u", lb=-1, ub=1)
+    ocp.dynamics(ca.vertcat(x[1], u))
+    ocp.running_cost(x[0] ** 2 + x[1] ** 2)
+    ocp.horizon(1.0)
+    sol = solve(ocp, method, N=10)
+    assert sol.x[:, 1].min() >= 0.5 - 1e-6
+    assert sol.x[0, 1] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_vector_signal_with_as_many_samples_as_entries():
+    from ocp.signals import as_signal
+
+    s = as_signal(lambda t: np.array([np.sin(t), 10 + np.cos(t)]))
+    np.testing.assert_allclose(s(np.array([0.0, 1.0])),
+                               [[0, 11], [np.sin(1), 10 + np.cos(1)]])

@@ -119,3 +119,25 @@ def test_reference_with_free_time_is_rejected():
     ocp.minimize_time()
     with pytest.raises(ValueError, match="fixed horizon"):
         solve(ocp)
+
+
+def test_mpc_and_loop_misuse_is_named():
+    from mpc import MPC, ModelPlant, closed_loop
+
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "multiple_shooting", N=5, dt=0.05)
+    plant = ModelPlant(ocp)
+    plant.reset(np.zeros(4))
+    with pytest.raises(ValueError, match="differs from the controller's interval"):
+        closed_loop(ctrl, plant, steps=2, dt=0.1)
+    free = OCP()
+    x = free.state("x")
+    u = free.control("u", lb=-1, ub=1)
+    free.dynamics(u)
+    free.initial_state()
+    free.final_state([0.0])
+    free.minimize_time()
+    with pytest.raises(ValueError, match="fixed horizon"):
+        MPC(free, "multiple_shooting", N=5, terminal_cost="lqr", target=([0.0], [0.0]))
+    with pytest.raises(ValueError, match="give dt for a uniform grid"):
+        MPC(ocp, "multiple_shooting", grid=[0, 0.5, 1.0], dt=0.1)

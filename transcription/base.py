@@ -238,10 +238,16 @@ class Context:
         if self.prob.x0 is not None or self.prob.x0_parametric:
             self.b.constraint((x - self.x0) / ca.DM(self.prob.x_scale), 0, 0, "x0", 0.0)
 
+    @property
+    def x0_given(self) -> bool:
+        """Whether x(t0) is fixed or a parameter (else it is free within the state bounds)."""
+        return self.prob.x0 is not None or self.prob.x0_parametric
+
     def initial_node(self) -> ca.SX:
-        """Open the first stage with the state x_0 as a variable and x_0 = x0."""
+        """Open the first stage with the state x_0 as a variable and x_0 = x0 (a given x0
+        lifts the state bounds from x_0: a measured state is what it is)."""
         self.stage()
-        x = self.state(0.0, free=True)
+        x = self.state(0.0, free=self.x0_given)
         self.initial_condition(x)
         return x
 
@@ -314,12 +320,14 @@ class Context:
 
     def path(self, x: ca.SX, u: ca.SX, tau: float, first: bool = False) -> None:
         """Impose lb <= h(x, u, p, t, r) <= ub at tau; soft rows get slacks s >= 0 with
-        lb - s <= h <= ub + s and the exact L1 penalty weight * s in the cost."""
+        lb - s <= h <= ub + s and the exact L1 penalty weight * s in the cost. At the
+        ``first`` node of a given x0 only the rows that involve u are imposed."""
         pr = self.prob
         if pr.h.numel_out(0) == 0:
             return
         hv = pr.h(x, u, self.p, self.time(tau), self.reference(tau))
-        keep = self._u_rows if first else np.ones(pr.h_lb.size, dtype=bool)
+        given = first and self.x0_given
+        keep = self._u_rows if given else np.ones(pr.h_lb.size, dtype=bool)
         hard = np.flatnonzero(keep & ~pr.h_soft)
         soft = np.flatnonzero(keep & pr.h_soft)
         if hard.size:

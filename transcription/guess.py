@@ -36,7 +36,8 @@ def initial_guess(nlp: NLP, x0: np.ndarray | None = None, guess=None) -> np.ndar
 
 
 def guess_from_solution(nlp: NLP, sol, w: np.ndarray) -> np.ndarray:
-    """Interpolate a Solution (of any backend) at this NLP's state and control slots."""
+    """Interpolate a Solution (of any backend) at this NLP's state, control and final-time
+    slots; polynomial coefficients and slacks keep their defaults."""
     T = sol.T
     t0 = sol.t[0]
     for s in nlp.w_slots:

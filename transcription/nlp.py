@@ -73,7 +73,6 @@ class NLP:
     shift_g: sp.csr_matrix = field(repr=False, default=None)
     T_index: int | None = None
     T_scale: float = 1.0
-    soft_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
     def state_slots(self) -> tuple[np.ndarray, np.ndarray]:

@@ -104,7 +104,7 @@ class PolynomialControl(Transcription):
         for j in range(self.segments):
             ctx.stage()
             if j == 0 and multiple:
-                x = ctx.state(0.0, free=True)
+                x = ctx.state(0.0, free=ctx.x0_given)
                 ctx.initial_condition(x)
             elif j == 0 and pr.x0 is None and not pr.x0_parametric:
                 x = ctx.state(0.0)
