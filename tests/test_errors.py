@@ -131,7 +131,7 @@ def test_mpc_and_loop_misuse_is_named():
     with pytest.raises(ValueError, match="differs from the controller's interval"):
         closed_loop(ctrl, plant, steps=2, dt=0.1)
     free = OCP()
-    x = free.state("x")
+    free.state("x")
     u = free.control("u", lb=-1, ub=1)
     free.dynamics(u)
     free.initial_state()
