@@ -80,7 +80,17 @@ class ILQR(Controller):
         xn, q, _ = rk.step(rhs, x, self.dt)
         c = q + prob.l(x, u, self.p, t, R[:, 0])
         z = ca.vertcat(x, u)
-        self._F = ca.Function("F", [x, u, t, R], [xn, c])
+        # one closed-loop rollout step, u = clip(u_bar + alpha k + K (x - x_bar)), accumulated
+        # over the horizon by mapaccum: a rollout is a single CasADi call
+        ub, xb, kf = ca.SX.sym("ub", self.nu), ca.SX.sym("xb", self.nx), ca.SX.sym("k", self.nu)
+        Kf, alpha = ca.SX.sym("K", self.nu * self.nx), ca.SX.sym("alpha")
+        ua = ub + alpha * kf + ca.mtimes(ca.reshape(Kf, self.nu, self.nx), x - xb)
+        ua = ca.fmin(ca.fmax(ua, ca.DM(prob.u_lb)), ca.DM(prob.u_ub))
+        F = ca.Function("F", [x, u, t, R], [xn, c])
+        xa, ca_ = F(x, ua, t, R)
+        self._roll = ca.Function(
+            "roll", [x, ub, xb, kf, Kf, t, R, alpha], [xa, ua, ca_]
+        ).mapaccum("rollout", self.N, [0], [0])
         self._D = ca.Function(
             "D", [x, u, t, R],
             [ca.jacobian(xn, x), ca.jacobian(xn, u), ca.gradient(c, z), ca.hessian(c, z)[0]],
@@ -104,19 +114,15 @@ class ILQR(Controller):
 
     def _rollout(self, x0, U, t0, R, RT, X=None, K=None, k=None, alpha=1.0):
         """Simulate; with a nominal (X, K, k): u_k = clip(U_k + alpha k_k + K_k (x_k - X_k))."""
-        pr, nf = self.prob, len(self._fractions)
-        Xn = np.zeros((self.N + 1, self.nx))
-        Un = np.zeros_like(U)
-        Xn[0] = x0
-        cost = 0.0
-        for i in range(self.N):
-            u = U[i] if X is None else U[i] + alpha * k[i] + K[i] @ (Xn[i] - X[i])
-            Un[i] = np.clip(u, pr.u_lb, pr.u_ub)
-            xn, c = self._F(Xn[i], Un[i], t0 + i * self.dt, R[:, i * nf:(i + 1) * nf])
-            Xn[i + 1] = np.array(xn).ravel()
-            cost += float(c)
-        cost += float(self._E(Xn[-1], RT)[0])
-        return Xn, Un, cost
+        N, nx, nu = self.N, self.nx, self.nu
+        if X is None:
+            X, K, k = np.zeros((N + 1, nx)), np.zeros((N, nu, nx)), np.zeros((N, nu))
+        Kcols = K.transpose(0, 2, 1).reshape(N, nu * nx).T  # column-major per stage
+        times = t0 + self.dt * np.arange(N)
+        xs, us, cs = self._roll(x0, U.T, X[:-1].T, k.T, Kcols, times[None, :], R, alpha)
+        Xn = np.vstack([x0, np.array(xs).T])
+        cost = float(np.sum(np.array(cs))) + float(self._E(Xn[-1], RT)[0])
+        return Xn, np.array(us).T, cost
 
     def plan(self, x0, t0: float = 0.0, U0: np.ndarray | None = None) -> ILQRResult:
         """Minimise the discrete cost from x0, starting from the controls U0 (N, nu)."""
