@@ -114,3 +114,16 @@ def test_coarse_grid_violates_path_constraints_between_nodes(name):
     fine = resimulate(solve(make(), name, N=100))
     assert coarse.path_violation > 1e-2
     assert fine.path_violation < coarse.path_violation / 100
+
+
+def test_a_solution_of_another_backend_warm_starts_any_backend(cartpole_solutions):
+    ocp = get_problem("cartpole_swingup")
+    start = cartpole_solutions["collocation-degree3-schemelegendre"]
+    for name, opts in [("polynomial", {"order": 3, "segments": 10}),
+                       ("piecewise_constant", {"segments": 50}),
+                       ("multiple_shooting", {})]:
+        key = backend_id((name, opts))
+        warm = solve(ocp, name, N=50, guess=start, **opts)
+        assert warm.success
+        assert warm.objective == pytest.approx(cartpole_solutions[key].objective, rel=1e-8)
+        assert warm.iterations < cartpole_solutions[key].iterations

@@ -37,9 +37,14 @@ def initial_guess(nlp: NLP, x0: np.ndarray | None = None, guess=None) -> np.ndar
 
 def guess_from_solution(nlp: NLP, sol, w: np.ndarray) -> np.ndarray:
     """Interpolate a Solution (of any backend) at this NLP's state, control and final-time
-    slots; polynomial coefficients and slacks keep their defaults."""
+    slots; polynomial coefficients are fitted to its control; slacks keep their defaults."""
     T = sol.T
     t0 = sol.t[0]
+    coef = [s for s in nlp.w_slots if s.kind == "coef"]
+    if coef:
+        alpha = nlp.method.fit_coefficients(lambda tau: sol.control(t0 + tau * T))
+        idx = np.concatenate([s.index for s in coef])
+        w[idx] = alpha.ravel() / np.tile(nlp.u_scale, alpha.shape[0] * alpha.shape[1])
     for s in nlp.w_slots:
         t = t0 + s.tau * T
         if s.kind == "x":

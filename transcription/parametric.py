@@ -176,6 +176,18 @@ class PolynomialControl(Transcription):
         nw = ctx.b.nw
         return sp.csr_matrix((full.data, (idx[full.row], idx[full.col])), shape=(nw, nw))
 
+    def fit_coefficients(self, u_of_tau) -> np.ndarray:
+        """Coefficients (segments, order + 1, nu) whose polynomials fit u(tau) = u_of_tau(tau)
+        (vectorised, (len(tau), nu)) by least squares on 2 (n + 1) points per segment."""
+        n1 = self.order + 1
+        sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(2 * n1) + 0.5) / (2 * n1))
+        fit = np.linalg.pinv(np.array(basis_values(sig, self.order, self.basis)).T)
+        out = []
+        for j in range(self.segments):
+            a, b = self._segment_bounds(j)
+            out.append(fit @ u_of_tau(a + sig * (b - a)))
+        return np.array(out)
+
     @property
     def _breaks(self) -> np.ndarray:
         return np.array([self._segment_bounds(j)[0] for j in range(self.segments)] + [1.0])
