@@ -278,33 +278,17 @@ class Recorder:
 
 
 def try_make_recorder(
-    model: mujoco.MjModel,
-    path: str | Path | None = None,
-    *,
-    width: int = 640,
-    height: int = 480,
-    camera: str | int | mujoco.MjvCamera = "chase",
-    fps: float = 25.0,
-    shadowsize: int = 0,
-    max_geom: int = 10000,
+    model: mujoco.MjModel, path: str | Path | None = None, **options
 ) -> tuple[Recorder | None, str]:
     """A ``Recorder`` (arguments as there) and ``""``, or ``None`` and why it could not be made.
 
     Arguments that are wrong on any platform (extension, camera, size) still raise
     ``ValueError``; failing to create an OpenGL context or a video writer becomes the reason.
     """
-    _check(model, path, camera, (width, height), fps)
     try:
-        recorder = Recorder(
-            model,
-            path,
-            width=width,
-            height=height,
-            camera=camera,
-            fps=fps,
-            shadowsize=shadowsize,
-            max_geom=max_geom,
-        )
+        recorder = Recorder(model, path, **options)
+    except ValueError:  # the arguments, checked first by Recorder on every platform
+        raise
     except Exception as err:  # any backend failure (ImportError, FatalError, ...) is the reason
         backend = getattr(getattr(mujoco, "GLContext", None), "__module__", "none")
         env = os.environ.get("MUJOCO_GL", "<unset>")
