@@ -153,7 +153,6 @@ class MPC(Controller):
         self._w = self._lam_x = self._lam_g = None
         self._plan = None
         self._plan_wp: tuple | None = None
-        self._plan_u: np.ndarray | None = None
         self._since_plan = 0
         self.last = StepInfo()
 
@@ -189,21 +188,20 @@ class MPC(Controller):
             self._w, self._lam_x, self._lam_g = res.w, res.lam_x, res.lam_g
             t_plan, X, U = (np.array(v) for v in nlp.trajectory(res.w, p))
             self._plan = (t_plan.ravel(), X.T, U.T)
-            self._plan_u, self._since_plan = U.T, 0
-            self._plan_wp = (res.w, p)
+            self._plan_wp, self._since_plan = (res.w, p), 0
             u = U[:, 0]
         else:
             info.fallback = True
-            u = self._fallback(res)
+            u = self._fallback(res, p)
         if self._plan is not None:
             info.plan_t, info.plan_x, info.plan_u = self._plan
         self.last = info
         return np.clip(np.asarray(u, float).ravel(), self.prob.u_lb, self.prob.u_ub)
 
-    def _fallback(self, res) -> np.ndarray:
+    def _fallback(self, res, p: np.ndarray) -> np.ndarray:
         """The last accepted plan's control over the coming control period (sampled at its
         middle, held at the plan's end); its warm start is shifted on by one interval."""
-        if self._plan_u is not None:
+        if self._plan_wp is not None:
             self._since_plan += 1
             self._w = self.nlp.shift_w @ self._w
             self._lam_x = self.nlp.shift_w @ self._lam_x
@@ -212,7 +210,7 @@ class MPC(Controller):
             tau = min((self._since_plan + 0.5) * self.dt / (t_plan[-1] - t_plan[0]), 1.0)
             return np.array(self.nlp.control(*self._plan_wp, tau)).ravel()
         if np.all(np.isfinite(res.w)):
-            U = np.array(self.nlp.trajectory(res.w, self._p)[2])
+            U = np.array(self.nlp.trajectory(res.w, p)[2])
             if np.all(np.isfinite(U[:, 0])):
                 return U[:, 0]
         return self.prob.u_guess
