@@ -1,4 +1,4 @@
-"""The baseline column: PROBLEMS.md's P1 to P3 written by hand in plain CasADi and Ipopt.
+"""The baseline column: benchmarks/PROBLEMS.md's P1 to P3 written by hand in plain CasADi and Ipopt.
 
 This is what a user writes without any framework: SX symbols, an RK4 step, one ``nlpsol``
 per problem, the decision vector stacked by hand. It shares no code with ``ocp``,
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-#: PROBLEMS.md's reference results (plain CasADi, Ipopt defaults).
+#: benchmarks/PROBLEMS.md's reference results (plain CasADi, Ipopt defaults).
 REFERENCE = {
     "cartpole_swingup": {"objective": {"ss": 53.6638, "ms": 53.6638, "dc": 53.6628}},
     "quadrotor_hover": {"closed_loop_cost": 373.994},
@@ -31,7 +31,7 @@ REFERENCE = {
 BASELINE_PROBLEMS = tuple(REFERENCE)
 
 
-# -- models, written out from PROBLEMS.md ------------------------------------------------
+# -- models, written out from benchmarks/PROBLEMS.md -----------------------------------------------
 def cartpole_ode() -> ca.Function:
     """P1: x = [p, th, pd, thd], u = force; M = 1, m = 0.1, l = 0.5, g = 9.81."""
     M, m, l, g = 1.0, 0.1, 0.5, 9.81
@@ -150,7 +150,7 @@ class Problem:
 
 # -- P1 ----------------------------------------------------------------------------------
 def swingup_problem(transcription: str = "ms", N: int = 50, T: float = 2.0) -> Problem:
-    """P1 as PROBLEMS.md states it: ``transcription`` 'ss', 'ms' or 'dc' (Legendre 3)."""
+    """P1 as benchmarks/PROBLEMS.md states it: ``transcription`` 'ss', 'ms' or 'dc' (Legendre 3)."""
     f = cartpole_ode()
     h = T / N
     x0, xf = np.zeros(4), np.array([0.0, np.pi, 0.0, 0.0])
@@ -231,7 +231,7 @@ def swingup_problem(transcription: str = "ms", N: int = 50, T: float = 2.0) -> P
 # -- P2 and P3 ---------------------------------------------------------------------------
 @dataclass
 class Tracking:
-    """An MPC problem of PROBLEMS.md: model, weights, bounds, reference, start."""
+    """An MPC problem of benchmarks/PROBLEMS.md: model, weights, bounds, reference, start."""
 
     f: ca.Function
     Q: np.ndarray
@@ -294,7 +294,7 @@ def tracking_parameters(prob: Tracking, N: int, dt: float, x: np.ndarray, t: flo
 
 
 def tracking_guess(prob: Tracking, N: int, x: np.ndarray) -> np.ndarray:
-    """All states x, all inputs uref (PROBLEMS.md's step-0 guess)."""
+    """All states x, all inputs uref (benchmarks/PROBLEMS.md's step-0 guess)."""
     return np.r_[np.tile(x, N + 1), np.tile(prob.uref, N)]
 
 
@@ -312,7 +312,7 @@ def tracking_problem_at_start(name: str, N: int, dt: float) -> Problem:
 
 def open_loop(name: str, N: int | None = None, transcription: str = "ms", repeat: int = 5,
               options: dict | None = None) -> dict:
-    """Build and solve one baseline OCP as PROBLEMS.md measures it: build time (problem
+    """Build and solve one baseline OCP as benchmarks/PROBLEMS.md measures it: build time (problem
     and solver), the first solve (the warm-up), then ``repeat`` timed solves from the same
     cold guess. P1 takes any ``transcription``; P2 and P3 (whose horizon is 1 s) only 'ms'.
     ``final_error`` is max |x_sim(T) - x_N| with u re-simulated by RK4, 100 substeps."""

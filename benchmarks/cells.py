@@ -26,13 +26,7 @@ import casadi as ca
 import numpy as np
 
 from . import baseline
-from .problems import (
-    MODEL_SCENARIOS,
-    MUJOCO_PREFIX,
-    make_problem,
-    open_loop_x0,
-    parse_mujoco,
-)
+from .problems import MODEL_SCENARIOS, MUJOCO_PREFIX, get_problem, open_loop_x0, parse_mujoco
 
 MODES = ("open_loop", "closed_loop")
 BASELINE = "baseline"
@@ -130,13 +124,13 @@ def _fn_eval(stats: dict) -> float:
 # -- open loop -----------------------------------------------------------------------------
 def _open_loop(spec: dict) -> tuple[dict, dict]:
     """Build once, one warm-up solve, ``repeat`` timed solves from the same cold guess."""
-    from transcription import get_method, resimulate
-    from transcription.guess import initial_guess
-    from transcription.ipopt import IpoptSolver
-    from transcription.nlp import nlp_parameters
-    from transcription.solution import Solution
+    from nmpc.transcription import get_method, resimulate
+    from nmpc.transcription.guess import initial_guess
+    from nmpc.transcription.ipopt import IpoptSolver
+    from nmpc.transcription.nlp import nlp_parameters
+    from nmpc.transcription.solution import Solution
 
-    ocp = make_problem(spec["problem"])
+    ocp = get_problem(spec["problem"])
     N = spec["N"] or ocp.meta.get("N", 50)
     start = time.perf_counter()
     method = get_method(spec["method"], N=N)
@@ -171,13 +165,13 @@ def _open_loop(spec: dict) -> tuple[dict, dict]:
 
 
 def _baseline_open_loop(spec: dict) -> tuple[dict, dict]:
-    from transcription.base import parse_spec
+    from nmpc.transcription.base import parse_spec
 
     name = spec["problem"]
     if name not in baseline.BASELINE_PROBLEMS:
         raise ValueError(f"no baseline for {name!r}; baselines: {list(baseline.BASELINE_PROBLEMS)}")
     transcription = parse_spec(spec["method"])[1].get("transcription", "ms")
-    N = spec["N"] or make_problem(name).meta.get("N", 50)
+    N = spec["N"] or get_problem(name).meta.get("N", 50)
     r = baseline.open_loop(name, N, transcription, spec["repeat"], spec["options"])
     metrics = {"N": N, "method_repr": f"plain CasADi ({transcription})",
                "objective": r["objective"], "success": r["success"], "status": r["status"],
@@ -192,8 +186,8 @@ def _baseline_open_loop(spec: dict) -> tuple[dict, dict]:
 
 # -- closed loop ---------------------------------------------------------------------------
 def _problems_check(name: str, t: np.ndarray, x: np.ndarray, ref: np.ndarray) -> bool:
-    """PROBLEMS.md's pass criteria of P2 (final position and speed within 0.02) and P3 (for
-    t >= 5 s, position error < 0.1 m and | |p| - R | < 0.05 m)."""
+    """benchmarks/PROBLEMS.md's pass criteria of P2 (final position and speed within 0.02) and
+    P3 (for t >= 5 s, position error < 0.1 m and | |p| - R | < 0.05 m)."""
     if name == "quadrotor_hover":
         return bool(np.linalg.norm(x[-1, :3] - ref[-1, :3]) < 0.02
                     and np.linalg.norm(x[-1, 3:6]) < 0.02)
@@ -212,7 +206,7 @@ def _model_reference(ocp) -> Callable[[np.ndarray], np.ndarray]:
 
 def _tracking_metrics(name: str, ocp, t, x, u, ref, position: list[int]) -> dict:
     """J_cl = sum_i l(x_i, u_i, xr(t_i)) with the problem's Q, R; position RMSE and final
-    position error; PROBLEMS.md's check."""
+    position error; benchmarks/PROBLEMS.md's check."""
     meta = ocp.meta
     uref = meta["ur"] if "ur" in meta else meta["uref"]
     E, dU = x[:-1] - ref[:-1], u - uref
@@ -255,9 +249,9 @@ def _trace_metrics(trace, period: float) -> tuple[dict, dict]:
 
 
 def _model_loop(spec: dict) -> tuple[dict, dict]:
-    """P2 or P3 closed against the RK4 model plant with 10 substeps (PROBLEMS.md)."""
-    from mpc import MPC, ModelPlant, closed_loop
-    from ocp.library import get_problem
+    """P2 or P3 closed against the RK4 model plant with 10 substeps (benchmarks/PROBLEMS.md)."""
+    from nmpc.mpc import MPC, ModelPlant, closed_loop
+    from nmpc.ocp.library import get_problem
 
     name = spec["problem"]
     if name not in MODEL_SCENARIOS:
@@ -285,7 +279,7 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
 
 
 def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
-    from ocp.library import get_problem
+    from nmpc.ocp.library import get_problem
 
     name = spec["problem"]
     if name not in MODEL_SCENARIOS:
@@ -315,8 +309,8 @@ def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
     """A ``sims.scenarios`` scenario run as ``sims.runner.run`` runs it (offset-free MPC,
     at most 100 iterations per step), with the cell's method, N and Ipopt options; the
     tracking RMSE is that of the true plant positions over the scenario's window."""
-    from mpc import closed_loop
-    from sims import runner, scenarios
+    from nmpc.mpc import closed_loop
+    from nmpc.sims import runner, scenarios
 
     vehicle, name = parse_mujoco(spec["problem"])
     scn = scenarios.build(vehicle, name, scenarios.Mismatch(seed=spec["seed"]))

@@ -7,7 +7,7 @@ nodes per axis. ``V(x0, 0)`` at ``x0 = (0.5, ..., 0.5)`` is compared with the LQ
 ``x0' P(0) x0`` of the differential Riccati equation (the bound on ``u`` is inactive along
 that optimal trajectory, ``|u| <= 1.62``); the error falls with the spacing until the
 control sampling dominates. The node count ``N^n``, and with it memory and time, explodes
-with n. Run ``python -m benchmarks.hjb_scaling``.
+with n. Run ``python -m nmpc.benchmarks.hjb_scaling``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ocp.hjb import control_box, solve_finite_horizon
+from nmpc.ocp.hjb import control_box, solve_finite_horizon
 
 CASES = {1: (101, 201, 401, 801, 1601), 2: (21, 41, 81, 161, 321), 3: (11, 21, 31, 41, 51)}
 

@@ -1,11 +1,11 @@
 """Per-step MPC timing of every backend on the quadrotor (P2) and the car (P3).
 
-Each backend closes the loop of PROBLEMS.md (RK4 model plant, 100 and 200 steps) and the table
-shows, per step, the solver time (median and 95th percentile), the Python overhead outside
+Each backend closes the loop of benchmarks/PROBLEMS.md (RK4 model plant, 100 and 200 steps) and
+the table shows, per step, the solver time (median and 95th percentile), the Python overhead outside
 the solver (step time - solve time: parameters, warm-start shift, unpacking) and the whole
 step, next to the plain-CasADi baseline. Run it serially on a quiet machine::
 
-    python -m benchmarks.mpc_timing [--methods "SPEC;SPEC"] [--scenarios car_circle] [--N 20]
+    python -m nmpc.benchmarks.mpc_timing [--methods "SPEC;SPEC"] [--scenarios car_circle] [--N 20]
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.mpc_timing",
+    parser = argparse.ArgumentParser(prog="python -m nmpc.benchmarks.mpc_timing",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default=";".join(FULL["methods"]),
                         help="transcription specs separated by ';'")

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ocp.problem import OCP
-from transcription.integrators import as_integrator
-from transcription.nlp import check_state
+from nmpc.ocp.problem import OCP
+from nmpc.transcription.integrators import as_integrator
+from nmpc.transcription.nlp import check_state
 
 from .controller import Controller, StepInfo
 

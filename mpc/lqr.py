@@ -15,8 +15,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from ocp.problem import OCP, CompiledOCP
-from transcription.nlp import check_state
+from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.transcription.nlp import check_state
 
 from .controller import Controller, StepInfo
 

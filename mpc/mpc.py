@@ -17,11 +17,11 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from ocp.problem import OCP, CompiledOCP
-from transcription import get_method
-from transcription.guess import initial_guess
-from transcription.ipopt import IpoptSolver
-from transcription.nlp import check_state, nlp_parameters
+from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.transcription import get_method
+from nmpc.transcription.guess import initial_guess
+from nmpc.transcription.ipopt import IpoptSolver
+from nmpc.transcription.nlp import check_state, nlp_parameters
 
 from .controller import Controller, StepInfo
 from .lqr import discrete_lqr, linearize

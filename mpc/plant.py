@@ -7,8 +7,8 @@ from abc import ABC, abstractmethod
 import casadi as ca
 import numpy as np
 
-from ocp.problem import OCP
-from transcription.nlp import check_state
+from nmpc.ocp.problem import OCP
+from nmpc.transcription.nlp import check_state
 
 
 class Plant(ABC):
@@ -44,9 +44,9 @@ class ModelPlant(Plant):
     """The OCP's own model x' = f(x, u, p, t) as a plant.
 
     Integrated with CasADi's CVODES (rtol 1e-10) by default, or RK4 with ``substeps`` steps
-    per ``apply`` (``integrator='rk4'``, as PROBLEMS.md's plants). ``params`` overrides the
-    model parameters (a deliberate mismatch with the controller's model); ``noise_std`` adds
-    Gaussian process noise x += noise_std * sqrt(dt) * N(0, I) after each step.
+    per ``apply`` (``integrator='rk4'``, as benchmarks/PROBLEMS.md's plants). ``params``
+    overrides the model parameters (a deliberate mismatch with the controller's model);
+    ``noise_std`` adds Gaussian process noise x += noise_std * sqrt(dt) * N(0, I) after each step.
     """
 
     def __init__(

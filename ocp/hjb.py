@@ -225,6 +225,47 @@ class HJBSolution:
         best = np.argmin(costs + V_next.reshape(p, M), axis=0)
         return self.controls[best].reshape(*batch, -1)
 
+    def plot(self, path: str | None = None, title: str | None = None):
+        """The value function V(x, 0) and the policy's first control u(x, 0) on the grid (for
+        3 states, on the middle slice of the last axis); saved to ``path`` if given."""
+        import matplotlib
+
+        if path is not None:
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        n = len(self.grid)
+        axes2 = self.grid[:2]
+        if n == 1:
+            pts = self.grid[0][:, None]
+        else:
+            mesh = np.meshgrid(*axes2, indexing="ij")
+            cols = [m.ravel() for m in mesh]
+            if n == 3:
+                cols.append(np.full(cols[0].size, self.grid[2][self.grid[2].size // 2]))
+            pts = np.column_stack(cols)
+        V = self.value(pts)
+        U = self.policy(pts)[:, 0]
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+        for ax, data, name in ((axes[0], V, "V(x, 0)"), (axes[1], U, "u*(x, 0)[0]")):
+            if n == 1:
+                ax.plot(self.grid[0], data)
+                ax.set_xlabel("x[0]")
+                ax.set_ylabel(name)
+            else:
+                finite = np.where(np.isfinite(data), data, np.nan).reshape(mesh[0].shape)
+                im = ax.pcolormesh(axes2[0], axes2[1], finite.T, shading="auto")
+                fig.colorbar(im, ax=ax, label=name)
+                ax.set_xlabel("x[0]")
+                ax.set_ylabel("x[1]")
+            ax.set_title(name + (f" at x[2] = {pts[0, 2]:.3g}" if n == 3 else ""), fontsize=9)
+        fig.suptitle(title or f"HJB on {'x'.join(str(g.size) for g in self.grid)} nodes, "
+                     f"dt {self.dt:g} s", fontsize=9)
+        if path is not None:
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+        return fig
+
 
 def _zero_cost(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.zeros(x.shape[0])

@@ -1,4 +1,4 @@
-"""Ready-made OCPs for tests, the CLI and the benchmarks (PROBLEMS.md defines P1 to P3).
+"""Ready-made OCPs for tests, the CLI and the benchmarks (benchmarks/PROBLEMS.md defines P1 to P3).
 
 Each factory returns a fresh ``OCP``; ``ocp.meta`` holds a description, the recommended N
 and whatever an independent reference needs (matrices for Riccati, known optima).
@@ -47,7 +47,7 @@ def cartpole_swingup(T: float = 2.0, u_max: float = 20.0, track: float | None = 
     ocp.initial_state([0, 0, 0, 0])
     ocp.final_state([0, np.pi, 0, 0])
     ocp.horizon(T)
-    ocp.meta.update(description="cart-pole swing-up (PROBLEMS.md P1)", N=50,
+    ocp.meta.update(description="cart-pole swing-up (benchmarks/PROBLEMS.md P1)", N=50,
                     reference_cost={"multiple_shooting": 53.6638, "collocation": 53.6628})
     return ocp
 
@@ -96,6 +96,26 @@ def min_time_double_integrator() -> OCP:
     ocp.final_state([0.0, 0.0])
     ocp.minimize_time(lb=0.1, ub=10.0, guess=3.0)
     ocp.meta.update(description="minimum-time double integrator, T* = 2", N=50, T_opt=2.0)
+    return ocp
+
+
+@problem("bryson_denham")
+def bryson_denham(limit: float = 1 / 9) -> OCP:
+    """Bryson-Denham: min 1/2 int u^2, x'' = u, (x, v): (0, 1) -> (0, -1) in T = 1, x <= l.
+
+    For l <= 1/6 the constraint is active on [3l, 1 - 3l] and J* = 4 / (9 l) (4 for l = 1/9).
+    """
+    ocp = OCP("bryson_denham")
+    x = ocp.state("x", 2, labels=["x [m]", "v [m/s]"])
+    u = ocp.control("u", 1, labels=["u [m/s^2]"])
+    ocp.dynamics(models.double_integrator(x, u))
+    ocp.running_cost(0.5 * u**2)
+    ocp.path_constraint(x[0], ub=limit, name="x <= l")
+    ocp.initial_state([0.0, 1.0])
+    ocp.final_state([0.0, -1.0])
+    ocp.horizon(1.0)
+    ocp.meta.update(description="Bryson-Denham: double integrator under a state constraint",
+                    N=20, J_opt=4 / (9 * limit))
     return ocp
 
 
@@ -166,7 +186,7 @@ def car_circle(
 ) -> OCP:
     """P3 per-step OCP: sum_k l(x_k, u_k, xr(t_k)) + (x_N - xr)' P (x_N - xr), with
     l = (x - xr)' Q (x - xr) + (u - ur)' R (u - ur), Q = diag(10, 10, 1, 1), R = diag(0.1, 1),
-    P = Q (a stage cost at the nodes, exactly as PROBLEMS.md states it)."""
+    P = Q (a stage cost at the nodes, exactly as benchmarks/PROBLEMS.md states it)."""
     xr_fn, ur = circle_reference(R, V, L)
     ocp = OCP("car_circle")
     x = ocp.state("x", 4, guess=xr_fn, labels=["px [m]", "py [m]", "psi [rad]", "v [m/s]"])
@@ -180,7 +200,7 @@ def car_circle(
     if parametric_x0:
         ocp.initial_state()
     ocp.horizon(horizon if horizon is not None else N * dt)
-    ocp.meta.update(description="kinematic car circle tracking (PROBLEMS.md P3)",
+    ocp.meta.update(description="kinematic car circle tracking (benchmarks/PROBLEMS.md P3)",
                     N=N, dt=dt, xr=xr_fn, ur=ur, Q=np.diag([10.0, 10, 1, 1]),
                     R=np.diag([0.1, 1.0]), x0=np.zeros(4))
     return ocp
@@ -190,7 +210,7 @@ def car_circle(
 def quadrotor_hover(N: int = 20, dt: float = 0.05, target=(1.0, 1.0, 1.0)) -> OCP:
     """P2 per-step OCP: hover at ``target`` with the stage cost sum_k l(x_k, u_k) and
     terminal cost (x_N - xref)' P (x_N - xref), Q = diag(10 x3, 1 x6, 0.1 x3), R = 1000 I,
-    P = Q (exactly as PROBLEMS.md states it)."""
+    P = Q (exactly as benchmarks/PROBLEMS.md states it)."""
     m, g = 0.027, 9.81
     uref = m * g / 4
     xref = np.r_[target, np.zeros(9)]
@@ -204,7 +224,7 @@ def quadrotor_hover(N: int = 20, dt: float = 0.05, target=(1.0, 1.0, 1.0)) -> OC
     ocp.terminal_cost(ca.bilin(Q, x - xref, x - xref))
     ocp.initial_state()
     ocp.horizon(N * dt)
-    ocp.meta.update(description="quadrotor hover NMPC (PROBLEMS.md P2)", N=N, dt=dt,
+    ocp.meta.update(description="quadrotor hover NMPC (benchmarks/PROBLEMS.md P2)", N=N, dt=dt,
                     xref=xref, uref=np.full(4, uref), Q=Qd, R=1000.0 * np.eye(4),
                     x0=np.zeros(12))
     return ocp

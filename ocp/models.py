@@ -30,7 +30,7 @@ def double_integrator(x, u, dim: int = 1):
 
 
 def cartpole(x, u, M: float = 1.0, m: float = 0.1, l: float = 0.5, g: float = 9.81):
-    """Cart-pole with a point-mass pole on a massless rod, no friction (PROBLEMS.md P1).
+    """Cart-pole with a point-mass pole on a massless rod, no friction (benchmarks/PROBLEMS.md P1).
 
     State ``x = [p, th, pd, thd]``: cart position (m), pole angle (rad, 0 hanging down,
     pi upright) and their rates. Control ``u``: horizontal force on the cart (N).
@@ -51,7 +51,7 @@ def cartpole(x, u, M: float = 1.0, m: float = 0.1, l: float = 0.5, g: float = 9.
 
 
 def bicycle(x, u, L: float = 0.33):
-    """Kinematic bicycle about the rear axle (PROBLEMS.md P3).
+    """Kinematic bicycle about the rear axle (benchmarks/PROBLEMS.md P3).
 
     State ``x = [px, py, psi, v]``: rear-axle position (m), yaw (rad), speed (m/s).
     Control ``u = [a, delta]``: acceleration (m/s^2) and front steering angle (rad).
@@ -74,7 +74,7 @@ def quadrotor(
     kappa: float = 0.006,
     g: float = 9.81,
 ):
-    """3D quadrotor in X configuration with four rotor thrusts (PROBLEMS.md P2).
+    """3D quadrotor in X configuration with four rotor thrusts (benchmarks/PROBLEMS.md P2).
 
     State (12) ``x = [px, py, pz, vx, vy, vz, phi, theta, psi, p, q, r]``: world position (m)
     and velocity (m/s), z up; ZYX Euler angles roll, pitch, yaw (rad); body rates (rad/s).

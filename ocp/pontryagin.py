@@ -120,9 +120,10 @@ class IndirectSolution:
     """The solution of the boundary value problem of the minimum principle.
 
     Arrays are (time, dimension) on the fine RK4 grid: ``x``, ``u`` = u*(x, lam), the
-    co-state ``lam`` and ``H``. ``switch_times`` are the bang-bang switches (empty for a
-    smooth control), ``nu`` the endpoint multipliers, ``residual`` the largest residual of
-    the shooting equations and ``method`` describes the formulation used.
+    co-state ``lam``, ``H`` and the switching function ``sigma`` = dH/du. ``switch_times`` are
+    the bang-bang switches (empty for a smooth control), ``nu`` the endpoint multipliers,
+    ``residual`` the largest residual of the shooting equations and ``method`` describes the
+    formulation used.
     """
 
     t: np.ndarray
@@ -138,6 +139,41 @@ class IndirectSolution:
     residual: float
     nu: np.ndarray
     switch_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sigma: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def plot(self, path: str | None = None, title: str | None = None):
+        """States, co-states and the control with the switching function sigma = dH/du (its
+        sign changes are the switches of a bang-bang control); saved to ``path`` if given."""
+        import matplotlib
+
+        if path is not None:
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True, layout="constrained")
+        for ax, data, name in ((axes[0], self.x, "x"), (axes[1], self.lam, "lambda")):
+            for i in range(data.shape[1]):
+                ax.plot(self.t, data[:, i], label=f"{name}[{i}]")
+            ax.set_ylabel("state" if name == "x" else "co-state")
+            ax.legend(fontsize=7, ncols=min(4, data.shape[1]))
+        ax = axes[2]
+        for i in range(self.u.shape[1]):
+            ax.plot(self.t, self.u[:, i], label=f"u[{i}]")
+        if self.sigma.size:
+            for i in range(self.sigma.shape[1]):
+                ax.plot(self.t, self.sigma[:, i], "--", label=f"sigma[{i}] = dH/du[{i}]")
+        for s in self.switch_times:
+            ax.axvline(s, color="k", lw=0.6, alpha=0.5)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel("control, switching")
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+        fig.suptitle(title or f"Pontryagin: J = {self.objective:.6g}, T = {self.T:.6g} s",
+                     fontsize=9)
+        if path is not None:
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+        return fig
 
 
 def _indirect_checks(pr: CompiledOCP) -> None:
@@ -189,6 +225,7 @@ class _Flow:
         Hz = ham.H(x, u, lam, p, t, r) + (0 if extra_H is None else extra_H(x, lam, p, t, c))
         self.H_end = ca.Function("H_end", [z, p, t, c], [Hz])
         self.u = ca.Function("u", [z, p, t, c], [u])
+        self.sigma = ca.Function("sigma", [z, p, t, c], [ham.sigma(x, u, lam, p, t, r)])
         z0, t0, dt = ca.SX.sym("z0", 2 * nx), ca.SX.sym("t0"), ca.SX.sym("dt")
         h = dt / steps
         zk, q, Z = z0, ca.SX(0), [z0]
@@ -406,7 +443,7 @@ def _assemble(pr, flow: _Flow, bnd: _Boundary, p, arcs, nu, T, stats,
               residual: float, method: str, tol: float, switches=None) -> IndirectSolution:
     """Integrate the arcs at the solution and collect trajectories, cost and status."""
     nx = pr.nx
-    ts, zs, us, Hs, J = [], [], [], [], 0.0
+    ts, zs, us, Hs, sig, J = [], [], [], [], [], 0.0
     for j, (z0, t0, dt, c) in enumerate(arcs):
         z_end, q, Z = flow.phi(z0, t0, dt, p, c)
         Z = np.array(Z).T
@@ -417,6 +454,7 @@ def _assemble(pr, flow: _Flow, bnd: _Boundary, p, arcs, nu, T, stats,
             zs.append(zk)
             us.append(np.array(flow.u(zk, p, tk, c)).ravel())
             Hs.append(float(flow.H_end(zk, p, tk, c)))
+            sig.append(np.array(flow.sigma(zk, p, tk, c)).ravel())
         J += float(q)
     x_T = np.array(z_end).ravel()[:nx]
     J += float(bnd.E(x_T, p, T))
@@ -427,6 +465,7 @@ def _assemble(pr, flow: _Flow, bnd: _Boundary, p, arcs, nu, T, stats,
         objective=J, T=T, success=success, status=str(stats.get("return_status", "")),
         method=method, residual=residual, nu=np.asarray(nu, float),
         switch_times=np.zeros(0) if switches is None else np.asarray(switches, float),
+        sigma=np.array(sig),
     )
 
 

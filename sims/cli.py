@@ -1,7 +1,6 @@
 """``nmpc sim drone|car``: one closed-loop scenario in MuJoCo, its summary, plot, video and trace.
 
-``add_sim_parser(subparsers)`` adds the ``sim`` subcommand to the ``nmpc`` parser; ``main`` runs
-the same subcommand on its own (``python -m sims.cli sim drone --scenario hover``).
+The parser (flags and help) is ``nmpc.cli``'s; ``cmd_sim`` runs the parsed command.
 """
 
 from __future__ import annotations
@@ -10,60 +9,22 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from nmpc.transcription.base import parse_options
+
 if TYPE_CHECKING:
     from .runner import Run
     from .scenarios import Mismatch
 
-#: the scenarios of ``sims.scenarios.SCENARIOS`` (named here so that building the parser does
-#: not import MuJoCo), the first of each being the default
-SCENARIO_NAMES = {"drone": ("figure8", "hover", "point", "obstacle"),
-                  "car": ("circle", "track", "lane_change")}
 VIDEO_FORMATS = (".mp4", ".gif")
 TRACE_FORMATS = (".npz", ".csv")
 #: video frames per second aimed at; frames are every k-th control step, played in real time
 TARGET_FPS = 30.0
 
 
-def add_sim_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add ``sim`` to an ``add_subparsers()`` object; sets ``func=cmd_sim``."""
-    names = "; ".join(f"{v}: {', '.join(s)}" for v, s in SCENARIO_NAMES.items())
-    p = subparsers.add_parser(
-        "sim", help="closed-loop NMPC of a MuJoCo quadrotor or car",
-        description=f"Run one scenario in MuJoCo and print its summary. Scenarios: {names}.",
-    )
-    p.add_argument("vehicle", choices=sorted(SCENARIO_NAMES))
-    p.add_argument("--scenario", default=None,
-                   help="scenario name (default: figure8 for the drone, circle for the car)")
-    p.add_argument("--method", default="multiple_shooting",
-                   help="transcription name[:key=value,...], e.g. "
-                        "collocation:degree=3,scheme=radau")
-    p.add_argument("--horizon", type=int, default=None, metavar="N",
-                   help="number of intervals N (default: the scenario's, 20 or 30)")
-    p.add_argument("--dt", type=float, default=None,
-                   help="control period in s, a multiple of the 2 ms physics step (default 0.05)")
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds")
-    p.add_argument("--video", default=None, help="write a video (.mp4 or .gif)")
-    p.add_argument("--plot", default=None, help="write the summary figure (e.g. .png, .pdf)")
-    p.add_argument("--trace", default=None, help="write the closed-loop trace (.npz or .csv)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    g = p.add_argument_group("deliberate model mismatch")
-    g.add_argument("--noise", type=float, default=0.0, help="measurement noise std on each state")
-    g.add_argument("--delay", type=int, default=0, help="actuation delay in control periods")
-    g.add_argument("--wind", type=float, nargs=3, default=(0.0, 0.0, 0.0),
-                   metavar=("FX", "FY", "FZ"), help="constant world force on the vehicle (N)")
-    g.add_argument("--payload", type=float, default=0.0, help="mass added to the body (kg)")
-    g.add_argument("--friction", type=float, default=1.0, help="factor on all friction")
-    g.add_argument("--no-estimate", action="store_true",
-                   help="plain MPC without the online disturbance estimate")
-    p.set_defaults(func=cmd_sim)
-    return p
-
-
 def _check_paths(args: argparse.Namespace) -> None:
     """Reject output files whose format is unknown before anything runs."""
     for path, formats, what in ((args.video, VIDEO_FORMATS, "video"),
-                                (args.trace, TRACE_FORMATS, "trace")):
+                                (args.out, TRACE_FORMATS, "out")):
         if path is not None and Path(path).suffix.lower() not in formats:
             raise ValueError(f"--{what} must end in one of {formats}, got {path!r}")
 
@@ -132,9 +93,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from .plots import summary_figure
     from .render import try_make_recorder
     from .runner import run, video_callback
-    from .scenarios import Mismatch, build
+    from .scenarios import DEFAULT_SCENARIO, Mismatch, build
 
-    name = args.scenario or SCENARIO_NAMES[args.vehicle][0]
+    name = args.scenario or DEFAULT_SCENARIO[args.vehicle]
     mismatch = Mismatch(args.noise, args.delay, tuple(args.wind), args.payload, args.friction,
                         args.seed)
     scn = build(args.vehicle, name, mismatch)
@@ -142,8 +103,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     steps = round(dt / scn.plant.timestep)
     if steps < 1 or abs(steps * scn.plant.timestep - dt) > 1e-9:
         raise ValueError(f"--dt {dt} must be a multiple of the physics step {scn.plant.timestep}")
-    if args.horizon is not None and args.horizon < 1:
-        raise ValueError(f"--horizon must be a positive number of intervals, got {args.horizon}")
+    if args.intervals is not None and args.intervals < 1:
+        raise ValueError(
+            f"-N/--intervals must be a positive number of intervals, got {args.intervals}")
     if args.duration is not None and not args.duration >= dt:
         raise ValueError(f"--duration must be at least one control period, got {args.duration}")
     recorder, why = None, ""
@@ -152,8 +114,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
         recorder, why = try_make_recorder(scn.plant.model, args.video, camera=scn.camera,
                                           fps=1.0 / (dt * stride))
     try:
-        res = run(scn, args.method, args.horizon, dt, args.duration,
-                  estimate=not args.no_estimate, progress=not args.no_progress,
+        res = run(scn, args.method, args.intervals, dt, args.duration,
+                  estimate=not args.no_estimate, progress=not args.quiet,
+                  options=parse_options(args.solver_option), verbose=args.verbose,
                   callback=video_callback(recorder, stride) if recorder else None)
     finally:
         if recorder is not None:
@@ -170,8 +133,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                        title=f"{args.vehicle} {name}, {args.method}: {scn.description}",
                        **scn.scenery)
         print(f"{'plot':12s}{Path(args.plot).resolve()}")
-    if args.trace:
-        res.trace.save(args.trace)
-        print(f"{'trace':12s}{Path(args.trace).resolve()}")
+    if args.out:
+        res.trace.save(args.out)
+        print(f"{'trace':12s}{Path(args.out).resolve()}")
     return 0
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco  # imported after sims/__init__.py has chosen the OpenGL backend
 import numpy as np
 
-from mpc.plant import Plant
+from nmpc.mpc.plant import Plant
 
 ASSETS = Path(__file__).parent / "assets"
 

@@ -32,7 +32,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
-from mpc.plots import (
+from nmpc.mpc.plots import (
     check_trace,
     component_groups,
     default_title,
@@ -42,7 +42,7 @@ from mpc.plots import (
     save,
     split_unit,
 )
-from mpc.trace import Trace
+from nmpc.mpc.trace import Trace
 
 CAR_STATES = ["px [m]", "py [m]", "psi [rad]", "v [m/s]"]
 CAR_CONTROLS = ["a [m/s^2]", "delta [rad]"]

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from mpc import MPC, Controller, ModelPlant, StepInfo, Trace, closed_loop
+from nmpc.mpc import MPC, Controller, ModelPlant, StepInfo, Trace, closed_loop
 
 from .render import Overlay, Polyline, Recorder
 from .scenarios import Scenario
@@ -103,12 +103,12 @@ def _parameter_slice(prob, name: str) -> slice:
 def make_controller(
     scn: Scenario, method: str = "multiple_shooting", N: int | None = None,
     dt: float | None = None, estimate: bool = True, max_iter: int = 100,
-    options: dict | None = None,
+    options: dict | None = None, verbose: bool = False,
 ) -> Controller:
     """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, Ipopt ``options``, at
     most ``max_iter`` iterations per step), offset-free unless ``estimate`` is False."""
     mpc = MPC(scn.ocp, method, N=N or scn.N, dt=dt or scn.dt, options=options,
-              max_iter=max_iter)
+              max_iter=max_iter, verbose=verbose)
     return OffsetFreeMPC(mpc, scn.disturbed, limit=scn.disturbance_limit) if estimate else mpc
 
 
@@ -147,13 +147,16 @@ def run(
     estimate: bool = True,
     progress: bool = False,
     callback: Callable[[int, Scenario, Controller], None] | None = None,
+    options: dict | None = None,
+    verbose: bool = False,
 ) -> Run:
     """Build the controller, reset the plant to ``scn.x0`` and run the closed loop.
 
-    ``callback(i, scenario, controller)`` is called after each step (the plant has moved on).
+    ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
+    ``options`` are solver options of the controller, ``verbose`` prints the solver's output.
     """
     start = time.perf_counter()
-    ctrl = make_controller(scn, method, N, dt, estimate)
+    ctrl = make_controller(scn, method, N, dt, estimate, options=options, verbose=verbose)
     build_time = time.perf_counter() - start
     plant = scn.plant
     plant.reset(scn.x0)

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ocp import models
-from ocp.problem import OCP
+from nmpc.ocp import models
+from nmpc.ocp.problem import OCP
 
 from .plants import CarPlant, Disturbance, MujocoPlant, QuadrotorPlant
 from .plots import CAR_CONTROLS, CAR_STATES, DRONE_CONTROLS, DRONE_STATES
@@ -643,6 +643,9 @@ SCENARIOS: dict[str, dict[str, Callable[..., Scenario]]] = {
               "obstacle": drone_obstacle},
     "car": {"circle": car_circle, "track": car_track, "lane_change": car_lane_change},
 }
+
+#: the scenario ``nmpc sim VEHICLE`` runs without ``--scenario``
+DEFAULT_SCENARIO = {"drone": "figure8", "car": "circle"}
 
 
 def build(vehicle: str, name: str, mismatch: Mismatch = Mismatch()) -> Scenario:

@@ -16,11 +16,11 @@ import time
 
 import pytest
 
-from benchmarks import report, schema, suite
-from benchmarks.bench_cli import matrix_from_args
-from benchmarks.cells import make_spec, run_cell
-from benchmarks.cli import build_parser
-from benchmarks.cli import main as nmpc_main
+from nmpc.benchmarks import report, schema, suite
+from nmpc.benchmarks.bench_cli import matrix_from_args
+from nmpc.benchmarks.cells import make_spec, run_cell
+from nmpc.cli import build_parser
+from nmpc.cli import main as nmpc_main
 
 FAMILIES = {"single_shooting", "multiple_shooting", "collocation", "piecewise_constant",
             "polynomial"}
@@ -132,20 +132,20 @@ def test_accuracy_column_catches_a_too_coarse_grid(method):
 
 
 def test_cli_matrix_and_errors(capsys):
-    args = parse(["--problems", "bryson_denham", "--N", "10,20", "--methods",
+    args = parse(["--problems", "bryson_denham", "-N", "10,20", "--method",
                   "collocation:degree=3,scheme=radau;polynomial:order=2,segments=5",
-                  "--methods", "multiple_shooting", "--solver-option", "tol=1e-10"])
+                  "--method", "multiple_shooting", "--solver-option", "tol=1e-10"])
     specs = matrix_from_args(args)
     assert [(s["method"], s["N"]) for s in specs] == [
         (m, N) for N in (10, 20) for m in ("collocation:degree=3,scheme=radau",
                                            "polynomial:order=2,segments=5",
                                            "multiple_shooting")]
     assert all(s["options"] == {"tol": 1e-10} and s["mode"] == "open_loop" for s in specs)
-    loops = matrix_from_args(parse(["--scenarios", "car_circle", "--methods", "single_shooting"]))
+    loops = matrix_from_args(parse(["--scenarios", "car_circle", "--method", "single_shooting"]))
     assert [(s["mode"], s["method"]) for s in loops] == [("closed_loop", "single_shooting"),
                                                         ("closed_loop", "baseline")]
-    for bad in (["--methods", "collocation:degree=3;shooting"],
-                ["--methods", "collocation:order=3"], ["--problems", "nope"],
+    for bad in (["--method", "collocation:degree=3;shooting"],
+                ["--method", "collocation:order=3"], ["--problems", "nope"],
                 ["--scenarios", "mujoco:car/nope"]):
         with pytest.raises(ValueError):
             matrix_from_args(parse(bad))

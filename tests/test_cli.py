@@ -2,7 +2,7 @@
 
 import pytest
 
-from benchmarks.cli import main
+from nmpc.cli import main
 
 
 def test_solve_with_a_transcription_and_plot(tmp_path, capsys):
@@ -36,3 +36,96 @@ def test_cli_errors_are_one_line(capsys):
     assert "unknown problem 'nope'" in capsys.readouterr().err
     assert main(["solve", "cartpole_swingup", "--method", "collocation:degree=20"]) == 2
     assert "degree must be an integer from 1 to 9" in capsys.readouterr().err
+
+
+# -- one namespace, one set of conventions (issue 9) --------------------------------------------
+def test_the_console_script_and_python_m_nmpc_agree_on_the_version():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import nmpc
+
+    script = Path(sys.executable).with_name("nmpc")
+    a = subprocess.run([str(script), "--version"], capture_output=True, text=True, check=True)
+    b = subprocess.run([sys.executable, "-m", "nmpc", "--version"], capture_output=True,
+                       text=True, check=True)
+    assert a.stdout == b.stdout == f"nmpc {nmpc.__version__}\n"
+
+
+def test_list_shows_every_problem_scenario_and_method_of_the_registries(capsys):
+    from nmpc.benchmarks.problems import scenario_names
+    from nmpc.commands import EXACT_METHODS
+    from nmpc.ocp.library import PROBLEMS
+    from nmpc.sims.scenarios import SCENARIOS
+    from nmpc.transcription import METHODS
+
+    assert main(["list"]) == 0
+    names = {line.split()[0] for line in capsys.readouterr().out.splitlines()
+             if line.startswith("  ") and line.strip()}
+    expected = set(PROBLEMS) | set(METHODS) | set(EXACT_METHODS) | set(scenario_names())
+    assert expected <= names
+    assert set(SCENARIOS) <= names  # "drone figure8", "car circle", ...
+    assert "bryson_denham" in PROBLEMS  # the benchmark's problems are the library's
+
+
+@pytest.mark.parametrize("command", ["solve", "list", "sim", "bench"])
+def test_every_help_states_the_purpose_and_an_example(command, capsys):
+    with pytest.raises(SystemExit) as done:
+        main([command, "--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "examples:" in text and f"nmpc {command}" in text.split("examples:")[1]
+    assert "``" not in text
+
+
+def _parse(argv):
+    from nmpc.cli import build_parser
+
+    return vars(build_parser().parse_args(argv))
+
+
+@pytest.mark.parametrize("old, new", [
+    (["sim", "drone", "--horizon", "12"], ["sim", "drone", "-N", "12"]),
+    (["sim", "drone", "--trace", "t.npz"], ["sim", "drone", "--out", "t.npz"]),
+    (["sim", "drone", "--no-progress"], ["sim", "drone", "-q"]),
+    (["bench", "--N", "10,20"], ["bench", "-N", "10,20"]),
+    (["bench", "--methods", "a;b"], ["bench", "--method", "a;b"]),
+    (["bench", "--loop-methods", "a"], ["bench", "--loop-method", "a"]),
+    (["bench", "--loop-N", "7"], ["bench", "--loop-intervals", "7"]),
+])
+def test_old_spellings_warn_and_mean_the_new_flag(old, new):
+    with pytest.warns(FutureWarning, match=f"{old[-2] if old[-1][0] != '-' else old[-1]} is "
+                                           "deprecated"):
+        got = _parse(old)
+    assert got == _parse(new)
+
+
+def test_unified_flags_drive_solve(tmp_path, capsys):
+    import json
+
+    out, fig = tmp_path / "sol.json", tmp_path / "sol.png"
+    assert main(["solve", "bryson_denham", "--method", "collocation:degree=3", "--intervals", "20",
+                 "--solver-option", "tol=1e-10", "--plot", str(fig), "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["success"] and len(data["t"]) == 21
+    assert data["objective"] == pytest.approx(4.0, rel=2e-2)  # J* = 4 / (9 l) = 4 for l = 1/9
+    assert fig.stat().st_size > 10_000
+    assert "Solve_Succeeded" in capsys.readouterr().out
+
+
+def test_flags_that_do_not_apply_to_an_exact_method_are_named(capsys):
+    for flag in (["-N", "20"], ["--solver-option", "max_iter=3"], ["--out", "x.npz"]):
+        assert main(["solve", "min_time_double_integrator", "--method", "hjb", *flag]) == 2
+        err = capsys.readouterr().err
+        assert flag[0].lstrip("-") in err and "does not apply to --method hjb" in err
+
+
+def test_exact_methods_plot_their_own_pictures(tmp_path):
+    pmp, hjb = tmp_path / "pmp.png", tmp_path / "hjb.png"
+    assert main(["solve", "min_time_double_integrator", "--method", "pontryagin",
+                 "--plot", str(pmp)]) == 0
+    assert main(["solve", "min_time_double_integrator", "--method",
+                 "hjb:nodes=61,controls=3,dt=0.05,box=[(-1.5,1.5),(-1.5,1.5)]",
+                 "--plot", str(hjb)]) == 0
+    assert pmp.stat().st_size > 10_000 and hjb.stat().st_size > 10_000

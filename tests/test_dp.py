@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from ocp.dp import backward_induction, follow_policy, road_network, value_iteration
+from nmpc.ocp.dp import backward_induction, follow_policy, road_network, value_iteration
 
 # Table 3-1: minimum cost to reach h and optimal heading at each intersection.
 TABLE_3_1 = {

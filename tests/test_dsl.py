@@ -4,8 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ocp import OCP, sampled
-from transcription import solve
+from nmpc.ocp import OCP, sampled
+from nmpc.transcription import solve
 
 
 def test_minimum_time():
@@ -111,7 +111,7 @@ def test_free_initial_state_keeps_its_bounds(method):
 
 
 def test_vector_signal_with_as_many_samples_as_entries():
-    from ocp.signals import as_signal
+    from nmpc.ocp.signals import as_signal
 
     s = as_signal(lambda t: np.array([np.sin(t), 10 + np.cos(t)]))
     np.testing.assert_allclose(s(np.array([0.0, 1.0])),

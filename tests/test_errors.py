@@ -4,9 +4,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ocp import OCP
-from ocp.library import get_problem
-from transcription import solve
+from nmpc.ocp import OCP
+from nmpc.ocp.library import get_problem
+from nmpc.transcription import solve
 
 
 def small() -> tuple[OCP, ca.SX, ca.SX]:
@@ -122,7 +122,7 @@ def test_reference_with_free_time_is_rejected():
 
 
 def test_mpc_and_loop_misuse_is_named():
-    from mpc import MPC, ModelPlant, closed_loop
+    from nmpc.mpc import MPC, ModelPlant, closed_loop
 
     ocp = get_problem("car_circle")
     ctrl = MPC(ocp, "multiple_shooting", N=5, dt=0.05)

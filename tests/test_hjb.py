@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ocp.hjb import control_box, solve_finite_horizon, solve_min_time
-from ocp.models import double_integrator
+from nmpc.ocp.hjb import control_box, solve_finite_horizon, solve_min_time
+from nmpc.ocp.models import double_integrator
 
 # Scalar LQ: x' = a x + b u, cost int_0^T (q x^2 + r u^2) dt + s x(T)^2.
 A, B, Q, R, S, T = 1.0, 1.0, 1.0, 1.0, 0.5, 1.0

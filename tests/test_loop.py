@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from mpc import MPC, Feedback, ModelPlant, Trace, closed_loop
-from ocp.hjb import solve_ocp
-from ocp.library import get_problem
+from nmpc.mpc import MPC, Feedback, ModelPlant, Trace, closed_loop
+from nmpc.ocp.hjb import solve_ocp
+from nmpc.ocp.library import get_problem
 
 
 def test_hjb_policy_stabilises_the_double_integrator_in_the_closed_loop():

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from mpc import ModelPlant, closed_loop
-from mpc.lqr import (
+from nmpc.mpc import ModelPlant, closed_loop
+from nmpc.mpc.lqr import (
     LQR,
     continuous_lqr,
     discrete_lqr,
@@ -14,8 +14,8 @@ from mpc.lqr import (
     finite_horizon_lqr,
     linearize,
 )
-from ocp.library import get_problem
-from transcription import solve
+from nmpc.ocp.library import get_problem
+from nmpc.transcription import solve
 
 LQ = get_problem("linear_quadratic").meta
 

@@ -4,12 +4,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from mpc import MPC, ModelPlant, closed_loop
-from mpc.ilqr import ILQR
-from mpc.lqr import discrete_lqr, discretize
-from ocp import OCP, models
-from ocp.library import get_problem
-from transcription import solve
+from nmpc.mpc import MPC, ModelPlant, closed_loop
+from nmpc.mpc.ilqr import ILQR
+from nmpc.mpc.lqr import discrete_lqr, discretize
+from nmpc.ocp import OCP, models
+from nmpc.ocp.library import get_problem
+from nmpc.transcription import solve
 
 LQ = get_problem("linear_quadratic").meta
 
@@ -101,7 +101,7 @@ def test_warm_start_halves_the_median_iterations():
 
 
 def test_p3_closed_loop_cost_matches_the_reference():
-    # PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
+    # benchmarks/PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
     ocp = get_problem("car_circle")
     m = ocp.meta
     ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)

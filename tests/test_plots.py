@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from mpc.plots import component_groups, group_label, plot_trace, split_unit
-from mpc.trace import Trace
-from sims.plots import CAR_STATES, plot_car_topdown, plot_drone_3d, summary_figure
+from nmpc.mpc.plots import component_groups, group_label, plot_trace, split_unit
+from nmpc.mpc.trace import Trace
+from nmpc.sims.plots import CAR_STATES, plot_car_topdown, plot_drone_3d, summary_figure
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ocp import OCP
-from ocp.library import linear_quadratic, min_time_double_integrator
-from ocp.pontryagin import check_pontryagin, hamiltonian, solve_indirect
-from transcription import solve
+from nmpc.ocp import OCP
+from nmpc.ocp.library import linear_quadratic, min_time_double_integrator
+from nmpc.ocp.pontryagin import check_pontryagin, hamiltonian, solve_indirect
+from nmpc.transcription import solve
 
 
 @pytest.fixture(scope="module")

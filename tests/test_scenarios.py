@@ -9,13 +9,14 @@ import imageio.v3 as iio3
 import numpy as np
 import pytest
 
-from benchmarks.cli import main as nmpc_main
-from mpc import Trace
-from sims import cli
-from sims.plants import QuadrotorPlant
-from sims.render import VIDEO_FORMATS, try_make_recorder
-from sims.runner import Run, frame_overlays, prediction_error, run
-from sims.scenarios import SCENARIOS, build, stadium_path
+from nmpc.cli import SCENARIO_NAMES
+from nmpc.cli import main as nmpc_main
+from nmpc.mpc import Trace
+from nmpc.sims import cli
+from nmpc.sims.plants import QuadrotorPlant
+from nmpc.sims.render import VIDEO_FORMATS, try_make_recorder
+from nmpc.sims.runner import Run, frame_overlays, prediction_error, run
+from nmpc.sims.scenarios import DEFAULT_SCENARIO, SCENARIOS, build, stadium_path
 
 #: the figure-eight position RMSE bound asserted for every transcription (measured: 1.9 mm)
 FIGURE8_RMSE = 0.005
@@ -133,9 +134,9 @@ def test_model_versus_mujoco_prediction_error_over_one_second(hover, circle):
 
 def test_cli_writes_summary_video_plot_and_trace(tmp_path, capsys):
     video, plot, trace = tmp_path / "hover.mp4", tmp_path / "hover.png", tmp_path / "hover.npz"
-    argv = ["sim", "drone", "--scenario", "hover", "--method", "collocation", "--horizon", "20",
+    argv = ["sim", "drone", "--scenario", "hover", "--method", "collocation", "-N", "20",
             "--duration", "1.5", "--video", str(video), "--plot", str(plot),
-            "--trace", str(trace), "--no-progress"]
+            "--out", str(trace), "-q"]
     assert nmpc_main(argv) == 0
     out = capsys.readouterr().out
     print(out)
@@ -173,10 +174,10 @@ def test_cli_writes_summary_video_plot_and_trace(tmp_path, capsys):
 
 def test_cli_completes_and_says_why_when_no_renderer_can_be_made(tmp_path, capsys,
                                                                   monkeypatch):
-    monkeypatch.setattr("sims.render.try_make_recorder",
+    monkeypatch.setattr("nmpc.sims.render.try_make_recorder",
                         lambda *a, **k: (None, "no OpenGL context (test)"))
     argv = ["sim", "car", "--duration", "0.5", "--video", str(tmp_path / "car.gif"),
-            "--no-progress"]
+            "-q"]
     assert nmpc_main(argv) == 0
     out = capsys.readouterr().out
     assert "video       not written: no OpenGL context (test)" in out
@@ -185,13 +186,14 @@ def test_cli_completes_and_says_why_when_no_renderer_can_be_made(tmp_path, capsy
 
 
 def test_cli_names_the_registered_scenarios_and_formats():
-    assert {v: set(n) for v, n in cli.SCENARIO_NAMES.items()} == {
+    assert {v: set(n) for v, n in SCENARIO_NAMES.items()} == {
         v: set(n) for v, n in SCENARIOS.items()}
+    assert {v: n[0] for v, n in SCENARIO_NAMES.items()} == DEFAULT_SCENARIO
     assert cli.VIDEO_FORMATS == VIDEO_FORMATS
 
 
 def test_cli_rejects_unknown_scenarios_and_formats(capsys):
-    assert nmpc_main(["sim", "car", "--scenario", "figure8", "--no-progress"]) == 2
+    assert nmpc_main(["sim", "car", "--scenario", "figure8", "-q"]) == 2
     assert "unknown car scenario 'figure8'" in capsys.readouterr().err
-    assert nmpc_main(["sim", "car", "--video", "out.avi", "--no-progress"]) == 2
+    assert nmpc_main(["sim", "car", "--video", "out.avi", "-q"]) == 2
     assert "--video must end in one of" in capsys.readouterr().err

@@ -11,8 +11,8 @@ import imageio.v3 as iio3
 import numpy as np
 import pytest
 
-from ocp.models import bicycle, quadrotor
-from sims.plants import (
+from nmpc.ocp.models import bicycle, quadrotor
+from nmpc.sims.plants import (
     CarPlant,
     Disturbance,
     QuadrotorPlant,
@@ -21,7 +21,7 @@ from sims.plants import (
     load_model,
     quadrotor_parameters,
 )
-from sims.render import Polyline, try_make_recorder
+from nmpc.sims.render import Polyline, try_make_recorder
 
 QUAD_KEYS = ("m", "arm", "J", "kappa", "g")
 

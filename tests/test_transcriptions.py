@@ -5,8 +5,8 @@ import pytest
 from conftest import BACKENDS, backend_id
 from scipy.integrate import solve_ivp
 
-from ocp.library import get_problem
-from transcription import resimulate, solve
+from nmpc.ocp.library import get_problem
+from nmpc.transcription import resimulate, solve
 
 
 def riccati_cost(meta) -> float:
@@ -65,7 +65,7 @@ def test_cartpole_all_backends_converge_and_agree(cartpole_solutions):
         np.testing.assert_allclose(sol.x[-1], [0, np.pi, 0, 0], atol=1e-6)
         assert np.all(np.abs(sol.u) <= 20 + 1e-6)
         costs[key] = sol.objective
-    # PROBLEMS.md P1 reference optima (plain CasADi + Ipopt)
+    # benchmarks/PROBLEMS.md P1 reference optima (plain CasADi + Ipopt)
     assert costs["multiple_shooting"] == pytest.approx(53.6638, abs=1e-3)
     assert costs["single_shooting"] == pytest.approx(53.6638, abs=1e-3)
     assert costs["collocation-degree3-schemelegendre"] == pytest.approx(53.6628, abs=1e-3)
@@ -76,7 +76,7 @@ def test_cartpole_all_backends_converge_and_agree(cartpole_solutions):
 def test_cartpole_resimulation_reaches_the_same_final_state(cartpole_solutions):
     for key, sol in cartpole_solutions.items():
         res = resimulate(sol)
-        # RK4 with one step of 0.04 s is accurate to ~5e-3 (PROBLEMS.md P1) with held
+        # RK4 with one step of 0.04 s is accurate to ~5e-3 (benchmarks/PROBLEMS.md P1) with held
         # controls, ~2e-2 with cubic ones (the optimiser moves faster); collocation of
         # degree 3 to ~2e-6.
         tol = {"collocation": 1e-4, "polynomial": 3e-2}.get(key.split("-")[0], 1e-2)
@@ -94,7 +94,7 @@ def test_rk4_error_falls_with_fourth_order(name):
 
 @pytest.mark.parametrize("name", ["collocation", "single_shooting"])
 def test_coarse_grid_violates_path_constraints_between_nodes(name):
-    from ocp import OCP
+    from nmpc.ocp import OCP
 
     # x'' = u heading for a wall at x = 0.5 and back to rest at 0: the trajectory touches
     # the wall between nodes, which a coarse grid cannot see.

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ocp.problem import OCP, CompiledOCP, FreeTime
+from nmpc.ocp.problem import OCP, CompiledOCP, FreeTime
 
 from .nlp import NLP, NLPBuilder, shift_matrix
 
@@ -51,6 +51,11 @@ def parse_spec(spec: str) -> tuple[str, dict]:
         except (ValueError, SyntaxError):
             options[key.strip()] = value.strip()
     return name.strip(), options
+
+
+def parse_options(items: list[str]) -> dict:
+    """Command-line options ['max_iter=100', 'tol=1e-8'] -> {'max_iter': 100, 'tol': 1e-08}."""
+    return parse_spec("x:" + ",".join(items))[1] if items else {}
 
 
 def _split_top_level(text: str) -> list[str]:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -114,6 +116,26 @@ class Solution:
             "final state " + np.array2string(self.x[-1], precision=4, suppress_small=True),
         ]
         return "\n".join(lines)
+
+    def save(self, path: str | Path) -> None:
+        """Write the trajectories and the summary: ``.npz`` (arrays) or ``.json``."""
+        path = Path(path)
+        data = {
+            "method": self.method, "status": self.status, "success": self.success,
+            "objective": self.objective, "iterations": self.iterations, "T": self.T,
+            "solve_time": self.solve_time, "build_time": self.build_time,
+            "constraint_violation": self.constraint_violation,
+            "state_names": list(self.state_names), "control_names": list(self.control_names),
+            "t": self.t, "x": self.x, "u": self.u,
+            "t_fine": self.t_fine, "x_fine": self.x_fine, "u_fine": self.u_fine,
+        }
+        if path.suffix == ".json":
+            plain = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in data.items()}
+            path.write_text(json.dumps(plain, indent=1))
+        elif path.suffix == ".npz":
+            np.savez_compressed(path, **{k: np.asarray(v) for k, v in data.items()})
+        else:
+            raise ValueError(f"a solution is saved as .npz or .json, got {str(path)!r}")
 
     def plot(self, path: str | None = None, title: str | None = None):
         """States and controls with their bounds; saved to ``path`` if given (no display)."""

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from ocp.problem import OCP
+from nmpc.ocp.problem import OCP
 
 from .base import Transcription, get_method
 from .guess import initial_guess
