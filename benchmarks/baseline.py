@@ -60,12 +60,14 @@ def quadrotor_ode() -> ca.Function:
         F / m * (cphi * sth * spsi - sphi * cpsi),
         F / m * cphi * cth - g,
     )
-    euler = ca.vertcat(p + (q * sphi + r * cphi) * ca.tan(th), q * cphi - r * sphi,
-                       (q * sphi + r * cphi) / cth)
+    euler = ca.vertcat(
+        p + (q * sphi + r * cphi) * ca.tan(th), q * cphi - r * sphi, (q * sphi + r * cphi) / cth
+    )
     tx, ty = d * (-f1 - f2 + f3 + f4), d * (-f1 + f2 + f3 - f4)
     tz = kappa * (-f1 + f2 - f3 + f4)
-    wdot = ca.vertcat((tx - (Jz - Jy) * q * r) / Jx, (ty - (Jx - Jz) * p * r) / Jy,
-                      (tz - (Jy - Jx) * p * q) / Jz)
+    wdot = ca.vertcat(
+        (tx - (Jz - Jy) * q * r) / Jx, (ty - (Jx - Jz) * p * r) / Jy, (tz - (Jy - Jx) * p * q) / Jz
+    )
     return ca.Function("f", [x, u], [ca.vertcat(x[3:6], vdot, euler, wdot)])
 
 
@@ -73,8 +75,9 @@ def bicycle_ode(L: float = 0.33) -> ca.Function:
     """P3: x = [px, py, psi, v], u = [a, delta]."""
     x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
     psi, v = x[2], x[3]
-    return ca.Function("f", [x, u], [ca.vertcat(v * ca.cos(psi), v * ca.sin(psi),
-                                                v * ca.tan(u[1]) / L, u[0])])
+    return ca.Function(
+        "f", [x, u], [ca.vertcat(v * ca.cos(psi), v * ca.sin(psi), v * ca.tan(u[1]) / L, u[0])]
+    )
 
 
 def rk4(f: ca.Function, x, u, h: float, M: int = 1):
@@ -94,15 +97,29 @@ def _simulator(f: ca.Function, h: float, M: int) -> ca.Function:
     return ca.Function("F", [x, u], [rk4(f, x, u, h, M)])
 
 
-_NLPSOL_OPTIONS = {"expand", "jit", "jit_options", "compiler", "error_on_fail", "print_time",
-                   "calc_lam_p", "calc_lam_x", "bound_consistency", "verbose", "record_time"}
+_NLPSOL_OPTIONS = {
+    "expand",
+    "jit",
+    "jit_options",
+    "compiler",
+    "error_on_fail",
+    "print_time",
+    "calc_lam_p",
+    "calc_lam_x",
+    "bound_consistency",
+    "verbose",
+    "record_time",
+}
 
 
 def _options(options: dict | None) -> dict:
     """nlpsol options: print off, times recorded; nlpsol's own keys go to nlpsol, the rest
     ('ipopt.tol' or 'tol') to Ipopt."""
-    opts: dict = {"print_time": False, "record_time": True,
-                  "ipopt": {"print_level": 0, "sb": "yes"}}
+    opts: dict = {
+        "print_time": False,
+        "record_time": True,
+        "ipopt": {"print_level": 0, "sb": "yes"},
+    }
     for key, value in (options or {}).items():
         if key in _NLPSOL_OPTIONS:
             opts[key] = value
@@ -114,9 +131,13 @@ def _options(options: dict | None) -> dict:
 def _stats(solver) -> dict:
     st = solver.stats()
     fn = sum(v for k, v in st.items() if k.startswith("t_wall_nlp_"))
-    return {"success": bool(st["success"]), "status": str(st["return_status"]),
-            "iterations": int(st["iter_count"]), "t_wall_total": float(st["t_wall_total"]),
-            "t_wall_fn_eval": float(fn)}
+    return {
+        "success": bool(st["success"]),
+        "status": str(st["return_status"]),
+        "iterations": int(st["iter_count"]),
+        "t_wall_total": float(st["t_wall_total"]),
+        "t_wall_fn_eval": float(fn),
+    }
 
 
 def _violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
@@ -128,9 +149,12 @@ def nlp_size(nlp: dict) -> dict:
     symmetric) Hessian of the Lagrangian f + lam' g."""
     w, g, f = nlp["x"], nlp["g"], nlp["f"]
     lam = ca.SX.sym("lam", g.shape[0])
-    return {"variables": int(w.shape[0]), "constraints": int(g.shape[0]),
-            "nnz_jacobian": int(ca.jacobian(g, w).nnz()),
-            "nnz_hessian": int(ca.hessian(f + ca.dot(lam, g), w)[0].nnz())}
+    return {
+        "variables": int(w.shape[0]),
+        "constraints": int(g.shape[0]),
+        "nnz_jacobian": int(ca.jacobian(g, w).nnz()),
+        "nnz_hessian": int(ca.hessian(f + ca.dot(lam, g), w)[0].nnz()),
+    }
 
 
 @dataclass
@@ -162,8 +186,16 @@ def swingup_problem(transcription: str = "ms", N: int = 50, T: float = 2.0) -> P
             x = rk4(f, x, U[k], h)
         nlp = {"x": U, "f": h * ca.sumsqr(U), "g": x}
         xN = ca.Function("xN", [U], [x])
-        return Problem(nlp, np.full(N, -20.0), np.full(N, 20.0), xf, xf, np.zeros(N),
-                       lambda w: w, lambda w: np.array(xN(w)).ravel())
+        return Problem(
+            nlp,
+            np.full(N, -20.0),
+            np.full(N, 20.0),
+            xf,
+            xf,
+            np.zeros(N),
+            lambda w: w,
+            lambda w: np.array(xN(w)).ravel(),
+        )
     if transcription == "ms":
         X, U = ca.SX.sym("X", 4, N + 1), ca.SX.sym("U", 1, N)
         g = [X[:, 0] - x0]
@@ -175,9 +207,16 @@ def swingup_problem(transcription: str = "ms", N: int = 50, T: float = 2.0) -> P
         ubx = -lbx
         guess = np.r_[np.concatenate([line(k * h) for k in range(N + 1)]), np.zeros(N)]
         ng = 4 * (N + 2)
-        return Problem({"x": w, "f": h * ca.sumsqr(U), "g": ca.vertcat(*g)}, lbx, ubx,
-                       np.zeros(ng), np.zeros(ng), guess,
-                       lambda w: w[4 * (N + 1):], lambda w: w[4 * N: 4 * (N + 1)])
+        return Problem(
+            {"x": w, "f": h * ca.sumsqr(U), "g": ca.vertcat(*g)},
+            lbx,
+            ubx,
+            np.zeros(ng),
+            np.zeros(ng),
+            guess,
+            lambda w: w[4 * (N + 1) :],
+            lambda w: w[4 * N : 4 * (N + 1)],
+        )
     if transcription == "dc":
         d = 3
         tau = np.append(0.0, ca.collocation_points(d, "legendre"))
@@ -223,8 +262,16 @@ def swingup_problem(transcription: str = "ms", N: int = 50, T: float = 2.0) -> P
         per = 1 + 4 * (d + 1)
         iu = [4 + k * per for k in range(N)]
         ng = gv.shape[0]
-        return Problem({"x": wv, "f": J, "g": gv}, lb, ub, np.zeros(ng), np.zeros(ng),
-                       np.array(guess), lambda w: w[iu], lambda w: w[-4:])
+        return Problem(
+            {"x": wv, "f": J, "g": gv},
+            lb,
+            ub,
+            np.zeros(ng),
+            np.zeros(ng),
+            np.array(guess),
+            lambda w: w[iu],
+            lambda w: w[-4:],
+        )
     raise ValueError(f"transcription must be 'ss', 'ms' or 'dc', got {transcription!r}")
 
 
@@ -249,22 +296,39 @@ def tracking_problem(name: str) -> Tracking:
     if name == "quadrotor_hover":
         uref = np.full(4, 0.027 * 9.81 / 4)
         xr = np.r_[1.0, 1.0, 1.0, np.zeros(9)]
-        return Tracking(quadrotor_ode(), np.diag([10.0] * 3 + [1.0] * 6 + [0.1] * 3),
-                        1000.0 * np.eye(4), np.zeros(4), np.full(4, 0.15),
-                        lambda t: np.tile(xr, (len(np.atleast_1d(t)), 1)), uref, np.zeros(12),
-                        100)
+        return Tracking(
+            quadrotor_ode(),
+            np.diag([10.0] * 3 + [1.0] * 6 + [0.1] * 3),
+            1000.0 * np.eye(4),
+            np.zeros(4),
+            np.full(4, 0.15),
+            lambda t: np.tile(xr, (len(np.atleast_1d(t)), 1)),
+            uref,
+            np.zeros(12),
+            100,
+        )
     if name == "car_circle":
         R, V, L = 2.0, 1.5, 0.33
         w = V / R
 
         def circle(t):
             t = np.atleast_1d(np.asarray(t, float))
-            return np.stack([R * np.cos(w * t), R * np.sin(w * t), w * t + np.pi / 2,
-                             np.full_like(t, V)], axis=1)
+            return np.stack(
+                [R * np.cos(w * t), R * np.sin(w * t), w * t + np.pi / 2, np.full_like(t, V)],
+                axis=1,
+            )
 
-        return Tracking(bicycle_ode(L), np.diag([10.0, 10.0, 1.0, 1.0]), np.diag([0.1, 1.0]),
-                        np.array([-3.0, -0.5]), np.array([3.0, 0.5]), circle,
-                        np.array([0.0, np.arctan(L / R)]), np.zeros(4), 200)
+        return Tracking(
+            bicycle_ode(L),
+            np.diag([10.0, 10.0, 1.0, 1.0]),
+            np.diag([0.1, 1.0]),
+            np.array([-3.0, -0.5]),
+            np.array([3.0, 0.5]),
+            circle,
+            np.array([0.0, np.arctan(L / R)]),
+            np.zeros(4),
+            200,
+        )
     raise ValueError(f"no baseline for {name!r}; baselines: {list(BASELINE_PROBLEMS)}")
 
 
@@ -304,14 +368,26 @@ def tracking_problem_at_start(name: str, N: int, dt: float) -> Problem:
     nx, nu = prob.Q.shape[0], prob.R.shape[0]
     nlp, lbx, ubx = tracking_nlp(prob, N, dt)
     ng = nx * (N + 1)
-    return Problem(nlp, lbx, ubx, np.zeros(ng), np.zeros(ng), tracking_guess(prob, N, prob.x0),
-                   lambda w: w[nx * (N + 1):].reshape(N, nu),
-                   lambda w: w[nx * N: nx * (N + 1)],
-                   tracking_parameters(prob, N, dt, prob.x0, 0.0))
+    return Problem(
+        nlp,
+        lbx,
+        ubx,
+        np.zeros(ng),
+        np.zeros(ng),
+        tracking_guess(prob, N, prob.x0),
+        lambda w: w[nx * (N + 1) :].reshape(N, nu),
+        lambda w: w[nx * N : nx * (N + 1)],
+        tracking_parameters(prob, N, dt, prob.x0, 0.0),
+    )
 
 
-def open_loop(name: str, N: int | None = None, transcription: str = "ms", repeat: int = 5,
-              options: dict | None = None) -> dict:
+def open_loop(
+    name: str,
+    N: int | None = None,
+    transcription: str = "ms",
+    repeat: int = 5,
+    options: dict | None = None,
+) -> dict:
     """Build and solve one baseline OCP as benchmarks/PROBLEMS.md measures it: build time (problem
     and solver), the first solve (the warm-up), then ``repeat`` timed solves from the same
     cold guess. P1 takes any ``transcription``; P2 and P3 (whose horizon is 1 s) only 'ms'.
@@ -346,12 +422,18 @@ def open_loop(name: str, N: int | None = None, transcription: str = "ms", repeat
         x = np.array(F(x, u[k])).ravel()
     last = records[-1]
     return {
-        "objective": float(out["f"]), "success": last["success"], "status": last["status"],
+        "objective": float(out["f"]),
+        "success": last["success"],
+        "status": last["status"],
         "iterations": last["iterations"],
         "constraint_violation": _violation(np.array(out["g"]).ravel(), pb.lbg, pb.ubg),
-        "final_error": float(np.max(np.abs(x - pb.final_state(w)))), "u": u,
-        "size": nlp_size(pb.nlp), "build_time": build, "first_solve_time": times[0],
-        "solve_times": times[1:], "t_wall_total": [r["t_wall_total"] for r in records[1:]],
+        "final_error": float(np.max(np.abs(x - pb.final_state(w)))),
+        "u": u,
+        "size": nlp_size(pb.nlp),
+        "build_time": build,
+        "first_solve_time": times[0],
+        "solve_times": times[1:],
+        "t_wall_total": [r["t_wall_total"] for r in records[1:]],
         "t_wall_fn_eval": [r["t_wall_fn_eval"] for r in records[1:]],
     }
 
@@ -359,8 +441,9 @@ def open_loop(name: str, N: int | None = None, transcription: str = "ms", repeat
 class BaselineMPC:
     """The P2/P3 MPC by hand: one nlpsol, warm-started from the shifted previous solution."""
 
-    def __init__(self, prob: Tracking, N: int = 20, dt: float = 0.05,
-                 options: dict | None = None) -> None:
+    def __init__(
+        self, prob: Tracking, N: int = 20, dt: float = 0.05, options: dict | None = None
+    ) -> None:
         start = time.perf_counter()
         self.prob, self.N, self.dt = prob, N, dt
         self.nx, self.nu = prob.Q.shape[0], prob.R.shape[0]
@@ -373,7 +456,7 @@ class BaselineMPC:
         """The previous solution shifted by one interval, last entry repeated."""
         nx, nu, N = self.nx, self.nu, self.N
         X = self.w[: nx * (N + 1)].reshape(N + 1, nx)
-        U = self.w[nx * (N + 1):].reshape(N, nu)
+        U = self.w[nx * (N + 1) :].reshape(N, nu)
         return np.r_[np.vstack([X[1:], X[-1:]]).ravel(), np.vstack([U[1:], U[-1:]]).ravel()]
 
     def step(self, x: np.ndarray, t: float) -> tuple[np.ndarray, dict]:
@@ -387,11 +470,12 @@ class BaselineMPC:
         if info["success"]:
             self.w = w
         i = self.nx * (self.N + 1)
-        return np.clip(w[i: i + self.nu], self.prob.u_lb, self.prob.u_ub), info
+        return np.clip(w[i : i + self.nu], self.prob.u_lb, self.prob.u_ub), info
 
 
-def closed_loop(name: str, N: int = 20, dt: float = 0.05, steps: int | None = None,
-                options: dict | None = None) -> dict:
+def closed_loop(
+    name: str, N: int = 20, dt: float = 0.05, steps: int | None = None, options: dict | None = None
+) -> dict:
     """P2 or P3 closed against the RK4 plant (10 substeps per step): trajectory, per-step
     records and J_cl = sum_i l(x_i, u_i, xr(t_i))."""
     prob = tracking_problem(name)
@@ -411,6 +495,16 @@ def closed_loop(name: str, N: int = 20, dt: float = 0.05, steps: int | None = No
     t = dt * np.arange(steps + 1)
     E, dU = X[:-1] - prob.xref(t[:-1]), U - prob.uref
     J_cl = float(np.einsum("ij,jk,ik->", E, prob.Q, E) + np.einsum("ij,jk,ik->", dU, prob.R, dU))
-    return {"t": t, "x": X, "u": U, "ref": prob.xref(t), "closed_loop_cost": J_cl,
-            "steps": infos, "step_time": np.array(step_times), "build_time": mpc.build_time,
-            "size": nlp_size(mpc.nlp), "u_lb": prob.u_lb, "u_ub": prob.u_ub}
+    return {
+        "t": t,
+        "x": X,
+        "u": U,
+        "ref": prob.xref(t),
+        "closed_loop_cost": J_cl,
+        "steps": infos,
+        "step_time": np.array(step_times),
+        "build_time": mpc.build_time,
+        "size": nlp_size(mpc.nlp),
+        "u_lb": prob.u_lb,
+        "u_ub": prob.u_ub,
+    }

@@ -42,8 +42,10 @@ def _check_methods(specs: list[str]) -> None:
 def _check_names(problems: list[str], scenarios: list[str]) -> None:
     from .problems import problem_names, scenario_names
 
-    for kind, names, known in (("problem", problems, problem_names()),
-                               ("scenario", scenarios, scenario_names())):
+    for kind, names, known in (
+        ("problem", problems, problem_names()),
+        ("scenario", scenarios, scenario_names()),
+    ):
         bad = [n for n in names if n not in known]
         if bad:
             raise ValueError(f"unknown {kind}(s) {bad}; choose from {known}")
@@ -63,7 +65,8 @@ def matrix_from_args(args: argparse.Namespace) -> list[dict]:
     problems, scenarios = problems or [], scenarios or []
     methods = _split(args.method, ";") or preset["methods"]
     loop_methods = _split(args.loop_method, ";") or (
-        methods if args.method else preset["loop_methods"] or methods)
+        methods if args.method else preset["loop_methods"] or methods
+    )
     Ns = [int(n) for n in _split(args.intervals, ",")] if args.intervals else preset["Ns"]
     if any(n is not None and n < 1 for n in Ns):
         raise ValueError(f"-N/--intervals must be positive integers, got {Ns}")
@@ -73,8 +76,19 @@ def matrix_from_args(args: argparse.Namespace) -> list[dict]:
     _check_methods(methods + loop_methods)
     _check_names(problems, scenarios)
     options = parse_options(args.solver_option)
-    return suite.build_matrix(problems, methods, Ns, scenarios, loop_methods, args.loop_intervals,
-                              repeat, options, args.seed, args.period, not args.no_baseline)
+    return suite.build_matrix(
+        problems,
+        methods,
+        Ns,
+        scenarios,
+        loop_methods,
+        args.loop_intervals,
+        repeat,
+        options,
+        args.seed,
+        args.period,
+        not args.no_baseline,
+    )
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -128,15 +142,19 @@ def cmd_list(args: argparse.Namespace) -> int:
         opts = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "N")]
         doc = (cls.__doc__ or "").strip().splitlines()[0]
         print(f"  {name:28s} {doc}\n  {'':28s} options: {', '.join(opts)}")
-    print(f"  {BASELINE:28s} plain CasADi multiple shooting written by hand (added to every "
-          "problem and scenario marked [baseline]; cartpole_swingup also takes "
-          "baseline:transcription=ss|dc)")
+    print(
+        f"  {BASELINE:28s} plain CasADi multiple shooting written by hand (added to every "
+        "problem and scenario marked [baseline]; cartpole_swingup also takes "
+        "baseline:transcription=ss|dc)"
+    )
     for label, preset in (("--quick", suite.QUICK), ("default", suite.FULL)):
-        print(f"{label} matrix: problems {', '.join(preset['problems'])}; N "
-              f"{', '.join(str(n or 'own') for n in preset['Ns'])}; methods "
-              f"{'; '.join(preset['methods'])}; scenarios {', '.join(preset['scenarios'])} with "
-              f"{'; '.join(preset['loop_methods'] or ['the same methods'])}; repeat "
-              f"{preset['repeat']}")
+        print(
+            f"{label} matrix: problems {', '.join(preset['problems'])}; N "
+            f"{', '.join(str(n or 'own') for n in preset['Ns'])}; methods "
+            f"{'; '.join(preset['methods'])}; scenarios {', '.join(preset['scenarios'])} with "
+            f"{'; '.join(preset['loop_methods'] or ['the same methods'])}; repeat "
+            f"{preset['repeat']}"
+        )
     return 0
 
 
@@ -159,9 +177,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"nmpc bench: error: {err}", file=sys.stderr)
         return 2
     console = Console() if sys.stdout.isatty() else Console(width=250)
-    progress = Progress(TextColumn("[bold]bench"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), TextColumn("{task.description}"),
-                        console=Console(stderr=True), transient=True, disable=args.quiet)
+    progress = Progress(
+        TextColumn("[bold]bench"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.description}"),
+        console=Console(stderr=True),
+        transient=True,
+        disable=args.quiet,
+    )
     with progress:
         task = progress.add_task("", total=len(specs))
 
@@ -169,11 +194,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
             mark = "" if result["ok"] else " [red]ERROR"
             progress.update(task, advance=1, description=result["id"] + mark)
             if args.verbose:
-                console.print(f"done {result['id']}" + ("" if result["ok"] else " (raised)"),
-                              markup=False)
+                console.print(
+                    f"done {result['id']}" + ("" if result["ok"] else " (raised)"), markup=False
+                )
 
-        doc = suite.run_suite(specs, args.jobs, args.executor, args.address,
-                              command_line(args), done)
+        doc = suite.run_suite(
+            specs, args.jobs, args.executor, args.address, command_line(args), done
+        )
     tol = report.DEFAULT_TOL if args.tol is None else args.tol
     report.print_tables(doc, tol, console)
     errors = [c for c in doc["cells"] if not c["ok"]]
@@ -187,8 +214,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         written += [path] if path else []
     if args.report:
         written += report.markdown(doc, args.report, tol)
-    console.print(f"{len(doc['cells'])} cells in {doc['wall_time']:.1f} s"
-                  + (f", {len(errors)} raised" if errors else ""))
+    console.print(
+        f"{len(doc['cells'])} cells in {doc['wall_time']:.1f} s"
+        + (f", {len(errors)} raised" if errors else "")
+    )
     for path in written:
         console.print(f"wrote {path}")
     return 1 if errors else 0

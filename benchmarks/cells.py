@@ -40,8 +40,12 @@ def make_spec(mode: str, problem: str, method: str, **fields) -> dict:
     unknown = sorted(set(fields) - set(DEFAULTS))
     if unknown:
         raise ValueError(f"unknown cell fields {unknown}; fields are {sorted(DEFAULTS)}")
-    return {"mode": mode, "problem": problem, "method": method,
-            **{k: fields.get(k, v) for k, v in DEFAULTS.items()}}
+    return {
+        "mode": mode,
+        "problem": problem,
+        "method": method,
+        **{k: fields.get(k, v) for k, v in DEFAULTS.items()},
+    }
 
 
 def is_baseline(method: str) -> bool:
@@ -53,8 +57,9 @@ def cell_id(spec: dict) -> str:
     """'open_loop|cartpole_swingup|collocation:degree=3|N=50' (unique within a matrix)."""
     N = "default" if spec["N"] is None else spec["N"]
     opts = ",".join(f"{k}={v}" for k, v in sorted(spec["options"].items()))
-    return "|".join([spec["mode"], spec["problem"], spec["method"], f"N={N}"]
-                    + ([opts] if opts else []))
+    return "|".join(
+        [spec["mode"], spec["problem"], spec["method"], f"N={N}"] + ([opts] if opts else [])
+    )
 
 
 def run_cell(spec: dict) -> dict:
@@ -68,8 +73,16 @@ def run_cell(spec: dict) -> dict:
     except Exception as err:  # a benchmark reports a broken cell instead of stopping
         metrics, timing, ok, error = {}, {}, False, f"{type(err).__name__}: {err}"
     timing["cell_time"] = time.perf_counter() - start
-    return jsonable({"id": cell_id(spec), "spec": spec, "ok": ok, "error": error,
-                     "metrics": metrics, "timing": timing})
+    return jsonable(
+        {
+            "id": cell_id(spec),
+            "spec": spec,
+            "ok": ok,
+            "error": error,
+            "metrics": metrics,
+            "timing": timing,
+        }
+    )
 
 
 def _runner(spec: dict) -> Callable[[dict], tuple[dict, dict]]:
@@ -109,8 +122,12 @@ def spread(times: list[float], prefix: str) -> dict:
     """Median, min, max and interquartile range of repeated timings."""
     a = np.asarray(times, float)
     q1, q3 = np.percentile(a, [25, 75])
-    return {f"{prefix}_median": float(np.median(a)), f"{prefix}_min": float(a.min()),
-            f"{prefix}_max": float(a.max()), f"{prefix}_iqr": float(q3 - q1)}
+    return {
+        f"{prefix}_median": float(np.median(a)),
+        f"{prefix}_min": float(a.min()),
+        f"{prefix}_max": float(a.max()),
+        f"{prefix}_iqr": float(q3 - q1),
+    }
 
 
 def _solver_options(spec: dict) -> dict:
@@ -148,19 +165,28 @@ def _open_loop(spec: dict) -> tuple[dict, dict]:
         acc = resimulate(sol)
         final_error, path_violation = acc.final_error, acc.path_violation
     metrics = {
-        "N": N, "method_repr": repr(method), "objective": res.f, "success": res.success,
-        "status": res.status, "iterations": res.iterations,
+        "N": N,
+        "method_repr": repr(method),
+        "objective": res.f,
+        "success": res.success,
+        "status": res.status,
+        "iterations": res.iterations,
         "constraint_violation": sol.constraint_violation,
-        "final_error": final_error, "path_violation": path_violation,
+        "final_error": final_error,
+        "path_violation": path_violation,
         **nlp_size(nlp.w, nlp.g, nlp.f),
     }
     timed = results[1:]
-    timing = {"build_time": build, "first_solve_time": results[0].solve_time,
-              **spread([r.solve_time for r in timed], "solve_time"),
-              "solve_times": [r.solve_time for r in timed],
-              "nlpsol_time_median": float(np.median([r.stats.get("t_wall_total", np.nan)
-                                                     for r in timed])),
-              "fn_eval_time_median": float(np.median([_fn_eval(r.stats) for r in timed]))}
+    timing = {
+        "build_time": build,
+        "first_solve_time": results[0].solve_time,
+        **spread([r.solve_time for r in timed], "solve_time"),
+        "solve_times": [r.solve_time for r in timed],
+        "nlpsol_time_median": float(
+            np.median([r.stats.get("t_wall_total", np.nan) for r in timed])
+        ),
+        "fn_eval_time_median": float(np.median([_fn_eval(r.stats) for r in timed])),
+    }
     return metrics, timing
 
 
@@ -173,14 +199,26 @@ def _baseline_open_loop(spec: dict) -> tuple[dict, dict]:
     transcription = parse_spec(spec["method"])[1].get("transcription", "ms")
     N = spec["N"] or get_problem(name).meta.get("N", 50)
     r = baseline.open_loop(name, N, transcription, spec["repeat"], spec["options"])
-    metrics = {"N": N, "method_repr": f"plain CasADi ({transcription})",
-               "objective": r["objective"], "success": r["success"], "status": r["status"],
-               "iterations": r["iterations"], "constraint_violation": r["constraint_violation"],
-               "final_error": r["final_error"], "path_violation": None, **r["size"]}
-    timing = {"build_time": r["build_time"], "first_solve_time": r["first_solve_time"],
-              **spread(r["solve_times"], "solve_time"), "solve_times": r["solve_times"],
-              "nlpsol_time_median": float(np.median(r["t_wall_total"])),
-              "fn_eval_time_median": float(np.median(r["t_wall_fn_eval"]))}
+    metrics = {
+        "N": N,
+        "method_repr": f"plain CasADi ({transcription})",
+        "objective": r["objective"],
+        "success": r["success"],
+        "status": r["status"],
+        "iterations": r["iterations"],
+        "constraint_violation": r["constraint_violation"],
+        "final_error": r["final_error"],
+        "path_violation": None,
+        **r["size"],
+    }
+    timing = {
+        "build_time": r["build_time"],
+        "first_solve_time": r["first_solve_time"],
+        **spread(r["solve_times"], "solve_time"),
+        "solve_times": r["solve_times"],
+        "nlpsol_time_median": float(np.median(r["t_wall_total"])),
+        "fn_eval_time_median": float(np.median(r["t_wall_fn_eval"])),
+    }
     return metrics, timing
 
 
@@ -189,8 +227,9 @@ def _problems_check(name: str, t: np.ndarray, x: np.ndarray, ref: np.ndarray) ->
     """benchmarks/PROBLEMS.md's pass criteria of P2 (final position and speed within 0.02) and
     P3 (for t >= 5 s, position error < 0.1 m and | |p| - R | < 0.05 m)."""
     if name == "quadrotor_hover":
-        return bool(np.linalg.norm(x[-1, :3] - ref[-1, :3]) < 0.02
-                    and np.linalg.norm(x[-1, 3:6]) < 0.02)
+        return bool(
+            np.linalg.norm(x[-1, :3] - ref[-1, :3]) < 0.02 and np.linalg.norm(x[-1, 3:6]) < 0.02
+        )
     late = t >= 5.0 - 1e-9
     err = np.linalg.norm(x[late, :2] - ref[late, :2], axis=1)
     radius = np.abs(np.linalg.norm(x[late, :2], axis=1) - 2.0)
@@ -212,40 +251,59 @@ def _tracking_metrics(name: str, ocp, t, x, u, ref, position: list[int]) -> dict
     E, dU = x[:-1] - ref[:-1], u - uref
     J = np.einsum("ij,jk,ik->", E, meta["Q"], E) + np.einsum("ij,jk,ik->", dU, meta["R"], dU)
     e = x[:, position] - ref[:, position]
-    return {"closed_loop_cost": float(J),
-            "tracking_rmse": float(np.sqrt(np.mean(np.sum(e**2, axis=1)))),
-            "final_position_error": float(np.linalg.norm(e[-1])),
-            "check_passed": _problems_check(name, t, x, ref)}
+    return {
+        "closed_loop_cost": float(J),
+        "tracking_rmse": float(np.sqrt(np.mean(np.sum(e**2, axis=1)))),
+        "final_position_error": float(np.linalg.norm(e[-1])),
+        "check_passed": _problems_check(name, t, x, ref),
+    }
 
 
-def _step_metrics(success, fallback, iterations, solve_time, step_time, period: float,
-                  margins: np.ndarray | None) -> tuple[dict, dict]:
+def _step_metrics(
+    success, fallback, iterations, solve_time, step_time, period: float, margins: np.ndarray | None
+) -> tuple[dict, dict]:
     """Per-step solver statistics (deterministic) and per-step timings."""
     it = np.asarray(iterations, float)
     solve, step = np.asarray(solve_time, float), np.asarray(step_time, float)
     viol = 0.0 if margins is None or margins.size == 0 else float(max(0.0, -margins.min()))
     nviol = 0 if margins is None or margins.size == 0 else int(np.sum(margins.min(axis=1) < -1e-6))
-    metrics = {"steps": len(step), "failed_steps": int(np.sum(~np.asarray(success, bool))),
-               "fallback_steps": int(np.sum(np.asarray(fallback, bool))),
-               "max_violation": viol, "violation_steps": nviol,
-               "iterations_median": float(np.median(it)), "iterations_mean": float(it.mean()),
-               "iterations_max": int(it.max())}
+    metrics = {
+        "steps": len(step),
+        "failed_steps": int(np.sum(~np.asarray(success, bool))),
+        "fallback_steps": int(np.sum(np.asarray(fallback, bool))),
+        "max_violation": viol,
+        "violation_steps": nviol,
+        "iterations_median": float(np.median(it)),
+        "iterations_mean": float(it.mean()),
+        "iterations_max": int(it.max()),
+    }
     over = step - solve
-    timing = {"solve_time_median": float(np.median(solve)),
-              "solve_time_p95": float(np.percentile(solve, 95)),
-              "solve_time_max": float(solve.max()),
-              "step_time_median": float(np.median(step)),
-              "step_time_p95": float(np.percentile(step, 95)), "step_time_max": float(step.max()),
-              "overhead_median": float(np.median(over)),
-              "overhead_p95": float(np.percentile(over, 95)),
-              "period": period, "deadline_misses": int(np.sum(step > period))}
+    timing = {
+        "solve_time_median": float(np.median(solve)),
+        "solve_time_p95": float(np.percentile(solve, 95)),
+        "solve_time_max": float(solve.max()),
+        "step_time_median": float(np.median(step)),
+        "step_time_p95": float(np.percentile(step, 95)),
+        "step_time_max": float(step.max()),
+        "overhead_median": float(np.median(over)),
+        "overhead_p95": float(np.percentile(over, 95)),
+        "period": period,
+        "deadline_misses": int(np.sum(step > period)),
+    }
     return metrics, timing
 
 
 def _trace_metrics(trace, period: float) -> tuple[dict, dict]:
     margins = trace.margins[:-1] if trace.margins is not None else None
-    return _step_metrics(trace.success, trace.fallback, trace.iterations, trace.solve_time,
-                         trace.step_time, period, margins)
+    return _step_metrics(
+        trace.success,
+        trace.fallback,
+        trace.iterations,
+        trace.solve_time,
+        trace.step_time,
+        period,
+        margins,
+    )
 
 
 def _model_loop(spec: dict) -> tuple[dict, dict]:
@@ -255,8 +313,10 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
 
     name = spec["problem"]
     if name not in MODEL_SCENARIOS:
-        raise ValueError(f"unknown scenario {name!r}; model-plant scenarios: "
-                         f"{sorted(MODEL_SCENARIOS)}, MuJoCo ones: mujoco:VEHICLE/NAME")
+        raise ValueError(
+            f"unknown scenario {name!r}; model-plant scenarios: "
+            f"{sorted(MODEL_SCENARIOS)}, MuJoCo ones: mujoco:VEHICLE/NAME"
+        )
     cfg = MODEL_SCENARIOS[name]
     ocp = get_problem(name)
     N, dt = spec["N"] or ocp.meta["N"], ocp.meta["dt"]
@@ -270,10 +330,12 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
     trace = closed_loop(ctrl, plant, steps=cfg["steps"], reference=ref_fn)
     loop = time.perf_counter() - start
     metrics, timing = _trace_metrics(trace, spec["period"] or dt)
-    metrics.update(N=N, method_repr=repr(ctrl.method),
-                   **_tracking_metrics(name, ocp, trace.t, trace.x, trace.u, trace.ref,
-                                       cfg["position"]),
-                   **nlp_size(ctrl.nlp.w, ctrl.nlp.g, ctrl.nlp.f))
+    metrics.update(
+        N=N,
+        method_repr=repr(ctrl.method),
+        **_tracking_metrics(name, ocp, trace.t, trace.x, trace.u, trace.ref, cfg["position"]),
+        **nlp_size(ctrl.nlp.w, ctrl.nlp.g, ctrl.nlp.f),
+    )
     timing.update(build_time=build, loop_time=loop)
     return metrics, timing
 
@@ -283,8 +345,9 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
 
     name = spec["problem"]
     if name not in MODEL_SCENARIOS:
-        raise ValueError(f"no closed-loop baseline for {name!r}; baselines: "
-                         f"{sorted(MODEL_SCENARIOS)}")
+        raise ValueError(
+            f"no closed-loop baseline for {name!r}; baselines: {sorted(MODEL_SCENARIOS)}"
+        )
     ocp = get_problem(name)
     N, dt = spec["N"] or ocp.meta["N"], ocp.meta["dt"]
     start = time.perf_counter()
@@ -293,14 +356,23 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
     steps = r["steps"]
     u = r["u"]
     margins = np.hstack([r["u_ub"] - u, u - r["u_lb"]])
-    metrics, timing = _step_metrics([s["success"] for s in steps], [False] * len(steps),
-                                    [s["iterations"] for s in steps],
-                                    [s["solve_time"] for s in steps], r["step_time"],
-                                    spec["period"] or dt, margins)
-    metrics.update(N=N, method_repr="plain CasADi (ms)",
-                   **_tracking_metrics(name, ocp, r["t"], r["x"], u, r["ref"],
-                                       MODEL_SCENARIOS[name]["position"]),
-                   **r["size"])
+    metrics, timing = _step_metrics(
+        [s["success"] for s in steps],
+        [False] * len(steps),
+        [s["iterations"] for s in steps],
+        [s["solve_time"] for s in steps],
+        r["step_time"],
+        spec["period"] or dt,
+        margins,
+    )
+    metrics.update(
+        N=N,
+        method_repr="plain CasADi (ms)",
+        **_tracking_metrics(
+            name, ocp, r["t"], r["x"], u, r["ref"], MODEL_SCENARIOS[name]["position"]
+        ),
+        **r["size"],
+    )
     timing.update(build_time=r["build_time"], loop_time=loop)
     return metrics, timing
 
@@ -323,16 +395,28 @@ def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
     plant.reset(scn.x0)
     true_x = [plant.true_state]
     start = time.perf_counter()
-    trace = closed_loop(ctrl, plant, duration=scn.duration, dt=scn.dt, reference=scn.reference,
-                        callback=lambda i, _: true_x.append(plant.true_state))
+    trace = closed_loop(
+        ctrl,
+        plant,
+        duration=scn.duration,
+        dt=scn.dt,
+        reference=scn.reference,
+        callback=lambda i, _: true_x.append(plant.true_state),
+    )
     loop = time.perf_counter() - start
     xs = np.array(true_x)
     run = runner.Run(scn, trace, xs, ctrl, build, loop, scn.outcome(trace.t, xs))
     metrics, timing = _trace_metrics(trace, spec["period"] or scn.dt)
     e = xs[-1, scn.position] - trace.ref[-1, scn.position]
-    metrics.update(N=N, method_repr=repr(mpc.method), closed_loop_cost=None,
-                   tracking_rmse=run.rmse(), final_position_error=float(np.linalg.norm(e)),
-                   check_passed=None, outcome=run.outcome,
-                   **nlp_size(mpc.nlp.w, mpc.nlp.g, mpc.nlp.f))
+    metrics.update(
+        N=N,
+        method_repr=repr(mpc.method),
+        closed_loop_cost=None,
+        tracking_rmse=run.rmse(),
+        final_position_error=float(np.linalg.norm(e)),
+        check_passed=None,
+        outcome=run.outcome,
+        **nlp_size(mpc.nlp.w, mpc.nlp.g, mpc.nlp.f),
+    )
     timing.update(build_time=build, loop_time=loop)
     return metrics, timing

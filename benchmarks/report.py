@@ -48,8 +48,11 @@ def objective_gap(cell: dict, cells: list[dict]) -> float:
     """|J - J_med| / |J_med|, J_med the median objective of the successful cells at the same
     N: a larger gap means a materially different discrete problem (a coarser or different
     control parameterisation), whatever its accuracy."""
-    same = [c["metrics"]["objective"] for c in cells
-            if _solved(c) and c["metrics"]["N"] == cell["metrics"]["N"]]
+    same = [
+        c["metrics"]["objective"]
+        for c in cells
+        if _solved(c) and c["metrics"]["N"] == cell["metrics"]["N"]
+    ]
     J_med = float(np.median(same))
     return abs(cell["metrics"]["objective"] - J_med) / max(abs(J_med), 1e-12)
 
@@ -66,8 +69,14 @@ def best_open_loop(cells: list[dict], tol: float = DEFAULT_TOL) -> dict | None:
 
 def best_closed_loop(cells: list[dict]) -> dict | None:
     """Smallest p95 step time among failure-free runs within 10 % of the best RMSE."""
-    ok = [c for c in cells if c["ok"] and not is_baseline(c["spec"]["method"])
-          and c["metrics"]["failed_steps"] == 0 and c["metrics"].get("tracking_rmse") is not None]
+    ok = [
+        c
+        for c in cells
+        if c["ok"]
+        and not is_baseline(c["spec"]["method"])
+        and c["metrics"]["failed_steps"] == 0
+        and c["metrics"].get("tracking_rmse") is not None
+    ]
     if not ok:
         return None
     rmse = min(c["metrics"]["tracking_rmse"] for c in ok)
@@ -81,11 +90,16 @@ def pareto_front(cells: list[dict]) -> list[dict]:
 
     def dominated(c: dict) -> bool:
         t, a = c["timing"]["solve_time_median"], accuracy(c)
-        return any(o["timing"]["solve_time_median"] <= t and accuracy(o) <= a
-                   and (o["timing"]["solve_time_median"] < t or accuracy(o) < a) for o in pts)
+        return any(
+            o["timing"]["solve_time_median"] <= t
+            and accuracy(o) <= a
+            and (o["timing"]["solve_time_median"] < t or accuracy(o) < a)
+            for o in pts
+        )
 
-    return sorted([c for c in pts if not dominated(c)],
-                  key=lambda c: c["timing"]["solve_time_median"])
+    return sorted(
+        [c for c in pts if not dominated(c)], key=lambda c: c["timing"]["solve_time_median"]
+    )
 
 
 def best_ids(doc: dict, tol: float = DEFAULT_TOL) -> set[str]:
@@ -104,11 +118,39 @@ def _ms(v) -> str:
     return "-" if v is None else f"{1e3 * v:.3g}"
 
 
-OPEN_COLUMNS = ["", "problem", "method", "N", "ok", "iter", "objective", "viol", "final err",
-                "path viol", "solve ms ± iqr", "build s", "x base", "vars/cons", "nnz J/H"]
-LOOP_COLUMNS = ["", "scenario", "method", "N", "RMSE m", "J_cl", "fail/fb", "viol",
-                "step ms med/p95/max", "solve ms", "overhead ms", "iter med/max",
-                "misses", "x base"]
+OPEN_COLUMNS = [
+    "",
+    "problem",
+    "method",
+    "N",
+    "ok",
+    "iter",
+    "objective",
+    "viol",
+    "final err",
+    "path viol",
+    "solve ms ± iqr",
+    "build s",
+    "x base",
+    "vars/cons",
+    "nnz J/H",
+]
+LOOP_COLUMNS = [
+    "",
+    "scenario",
+    "method",
+    "N",
+    "RMSE m",
+    "J_cl",
+    "fail/fb",
+    "viol",
+    "step ms med/p95/max",
+    "solve ms",
+    "overhead ms",
+    "iter med/max",
+    "misses",
+    "x base",
+]
 
 
 def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
@@ -119,19 +161,30 @@ def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
         for c in cells:
             m, t, s = c["metrics"], c["timing"], c["spec"]
             if not c["ok"]:
-                rows.append(["", problem, s["method"], str(s["N"] or "-"), "ERROR"]
-                            + [""] * (len(OPEN_COLUMNS) - 5))
+                rows.append(
+                    ["", problem, s["method"], str(s["N"] or "-"), "ERROR"]
+                    + [""] * (len(OPEN_COLUMNS) - 5)
+                )
                 continue
-            rows.append([
-                "*" if c["id"] in best else "", problem, s["method"], str(m["N"]),
-                "yes" if m["success"] else "NO", str(m["iterations"]), _g(m["objective"], ".6g"),
-                _g(m["constraint_violation"], ".1e"), _g(m["final_error"], ".1e"),
-                _g(m["path_violation"], ".1e"),
-                f"{_ms(t['solve_time_median'])} ± {_ms(t['solve_time_iqr'])}",
-                _g(t["build_time"], ".2f"),
-                _g(t.get("vs_baseline"), ".2f"), f"{m['variables']}/{m['constraints']}",
-                f"{m['nnz_jacobian']}/{m['nnz_hessian']}",
-            ])
+            rows.append(
+                [
+                    "*" if c["id"] in best else "",
+                    problem,
+                    s["method"],
+                    str(m["N"]),
+                    "yes" if m["success"] else "NO",
+                    str(m["iterations"]),
+                    _g(m["objective"], ".6g"),
+                    _g(m["constraint_violation"], ".1e"),
+                    _g(m["final_error"], ".1e"),
+                    _g(m["path_violation"], ".1e"),
+                    f"{_ms(t['solve_time_median'])} ± {_ms(t['solve_time_iqr'])}",
+                    _g(t["build_time"], ".2f"),
+                    _g(t.get("vs_baseline"), ".2f"),
+                    f"{m['variables']}/{m['constraints']}",
+                    f"{m['nnz_jacobian']}/{m['nnz_hessian']}",
+                ]
+            )
     return rows
 
 
@@ -143,20 +196,30 @@ def loop_rows(doc: dict) -> list[list[str]]:
         for c in cells:
             m, t, s = c["metrics"], c["timing"], c["spec"]
             if not c["ok"]:
-                rows.append(["", scenario, s["method"], str(s["N"] or "-"), "ERROR"]
-                            + [""] * (len(LOOP_COLUMNS) - 5))
+                rows.append(
+                    ["", scenario, s["method"], str(s["N"] or "-"), "ERROR"]
+                    + [""] * (len(LOOP_COLUMNS) - 5)
+                )
                 continue
-            rows.append([
-                "*" if c["id"] in best else "", scenario, s["method"], str(m["N"]),
-                _g(m["tracking_rmse"], ".3g"), _g(m["closed_loop_cost"], ".6g"),
-                f"{m['failed_steps']}/{m['fallback_steps']}", _g(m["max_violation"], ".1e"),
-                f"{_ms(t['step_time_median'])}/{_ms(t['step_time_p95'])}/"
-                f"{_ms(t['step_time_max'])}", _ms(t["solve_time_median"]),
-                _ms(t["overhead_median"]),
-                f"{m['iterations_median']:g}/{m['iterations_max']}",
-                f"{t['deadline_misses']}/{m['steps']} @ {_ms(t['period'])} ms",
-                _g(t.get("vs_baseline"), ".2f"),
-            ])
+            rows.append(
+                [
+                    "*" if c["id"] in best else "",
+                    scenario,
+                    s["method"],
+                    str(m["N"]),
+                    _g(m["tracking_rmse"], ".3g"),
+                    _g(m["closed_loop_cost"], ".6g"),
+                    f"{m['failed_steps']}/{m['fallback_steps']}",
+                    _g(m["max_violation"], ".1e"),
+                    f"{_ms(t['step_time_median'])}/{_ms(t['step_time_p95'])}/"
+                    f"{_ms(t['step_time_max'])}",
+                    _ms(t["solve_time_median"]),
+                    _ms(t["overhead_median"]),
+                    f"{m['iterations_median']:g}/{m['iterations_max']}",
+                    f"{t['deadline_misses']}/{m['steps']} @ {_ms(t['period'])} ms",
+                    _g(t.get("vs_baseline"), ".2f"),
+                ]
+            )
     return rows
 
 
@@ -168,17 +231,26 @@ def print_tables(doc: dict, tol: float = DEFAULT_TOL, console=None) -> None:
 
     console = console or Console()
     for title, columns, rows in (
-        (f"open loop (* best: fastest with accuracy error <= {tol:g} and objective within "
-         "1 %)", OPEN_COLUMNS, open_rows(doc, tol)),
-        ("closed loop (* best: smallest p95 step time within 10 % of the best RMSE)",
-         LOOP_COLUMNS, loop_rows(doc)),
+        (
+            f"open loop (* best: fastest with accuracy error <= {tol:g} and objective within 1 %)",
+            OPEN_COLUMNS,
+            open_rows(doc, tol),
+        ),
+        (
+            "closed loop (* best: smallest p95 step time within 10 % of the best RMSE)",
+            LOOP_COLUMNS,
+            loop_rows(doc),
+        ),
     ):
         if not rows:
             continue
         table = Table(title=title, title_justify="left", header_style="bold")
         for col in columns:
-            table.add_column(col, justify="left" if col in ("problem", "scenario", "method")
-                             else "right", no_wrap=col == "method")
+            table.add_column(
+                col,
+                justify="left" if col in ("problem", "scenario", "method") else "right",
+                no_wrap=col == "method",
+            )
         previous = None
         for row in rows:
             if previous is not None and row[1] != previous:
@@ -190,8 +262,10 @@ def print_tables(doc: dict, tol: float = DEFAULT_TOL, console=None) -> None:
 
 def markdown_table(columns: list[str], rows: list[list[str]]) -> str:
     esc = [[v.replace("|", "\\|") for v in r] for r in rows]
-    lines = ["| " + " | ".join(c or "best" for c in columns) + " |",
-             "|" + "|".join("---" for _ in columns) + "|"]
+    lines = [
+        "| " + " | ".join(c or "best" for c in columns) + " |",
+        "|" + "|".join("---" for _ in columns) + "|",
+    ]
     lines += ["| " + " | ".join(r) + " |" for r in esc]
     return "\n".join(lines)
 
@@ -209,16 +283,16 @@ def _pyplot():
 def method_colors(doc: dict) -> dict[str, tuple]:
     """A fixed colour per method (baseline black), in matrix order."""
     plt = _pyplot()
-    methods = list(dict.fromkeys(c["spec"]["method"] for c in doc["cells"]
-                                 if c["spec"]["method"] != BASELINE))
+    methods = list(
+        dict.fromkeys(c["spec"]["method"] for c in doc["cells"] if c["spec"]["method"] != BASELINE)
+    )
     cmap = plt.get_cmap("tab10")
     colors = {m: cmap(i % 10) for i, m in enumerate(methods)}
     colors[BASELINE] = (0.0, 0.0, 0.0, 1.0)
     return colors
 
 
-def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True,
-           logy: bool = True) -> None:
+def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bool = True) -> None:
     """Log axes labelled 1, 2, 5 x 10^k in plain numbers, small fonts, a light grid."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
@@ -231,8 +305,9 @@ def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True,
         if log:
             decades = np.log10(max(lim) / max(min(lim), 1e-300))
             subs = (1.0,) if decades > 2.5 else (1.0, 2.0, 5.0) if decades > 0.8 else None
-            axis.set_major_locator(LogLocator(base=10, subs=subs or np.arange(1.0, 10.0),
-                                              numticks=8))
+            axis.set_major_locator(
+                LogLocator(base=10, subs=subs or np.arange(1.0, 10.0), numticks=8)
+            )
             axis.set_minor_formatter(NullFormatter())
         axis.set_major_formatter(plain)
     ax.set_title(title, fontsize=9)
@@ -251,16 +326,28 @@ def draw_pareto(ax, cells: list[dict], colors: dict, title: str, best: set[str])
         i = sizes.index(c["metrics"]["N"])
         x, y = 1e3 * c["timing"]["solve_time_median"], max(accuracy(c), _FLOOR)
         base = c["spec"]["method"] == BASELINE
-        ax.scatter(x, y, s=18 + 22 * i, color=colors[c["spec"]["method"]],
-                   marker="x" if base else "o", alpha=0.85, zorder=3)
+        ax.scatter(
+            x,
+            y,
+            s=18 + 22 * i,
+            color=colors[c["spec"]["method"]],
+            marker="x" if base else "o",
+            alpha=0.85,
+            zorder=3,
+        )
         if c["id"] in best:
-            ax.scatter(x, y, s=140 + 22 * i, facecolors="none", edgecolors="k", lw=1.2,
-                       zorder=4)
+            ax.scatter(x, y, s=140 + 22 * i, facecolors="none", edgecolors="k", lw=1.2, zorder=4)
     front = pareto_front(cells)
     if front:
-        ax.step([1e3 * c["timing"]["solve_time_median"] for c in front],
-                [max(accuracy(c), _FLOOR) for c in front], where="post", color="0.5",
-                lw=0.8, ls="--", zorder=2)
+        ax.step(
+            [1e3 * c["timing"]["solve_time_median"] for c in front],
+            [max(accuracy(c), _FLOOR) for c in front],
+            where="post",
+            color="0.5",
+            lw=0.8,
+            ls="--",
+            zorder=2,
+        )
     _style(ax, title, "median solve time [ms]", "accuracy error (re-simulation)")
 
 
@@ -270,13 +357,18 @@ def draw_vs_N(ax, cells: list[dict], colors: dict, title: str, what: str) -> Non
     for c in cells:
         if not c["ok"]:
             continue
-        y = (1e3 * c["timing"]["solve_time_median"] if what == "time"
-             else c["metrics"]["iterations"])
+        y = 1e3 * c["timing"]["solve_time_median"] if what == "time" else c["metrics"]["iterations"]
         by_method.setdefault(c["spec"]["method"], []).append((c["metrics"]["N"], y))
     for method, pts in by_method.items():
         pts.sort()
-        ax.plot(*zip(*pts, strict=True), marker="x" if method == BASELINE else "o", ms=4, lw=1.2,
-                color=colors[method], ls=":" if method == BASELINE else "-")
+        ax.plot(
+            *zip(*pts, strict=True),
+            marker="x" if method == BASELINE else "o",
+            ms=4,
+            lw=1.2,
+            color=colors[method],
+            ls=":" if method == BASELINE else "-",
+        )
     _style(ax, title, "N", "median solve time [ms]" if what == "time" else "Ipopt iterations")
 
 
@@ -288,37 +380,66 @@ def draw_closed_loop(ax, cells: list[dict], colors: dict, title: str, best: set[
         t, m = c["timing"], c["metrics"]
         x, hi, y = 1e3 * t["step_time_median"], 1e3 * t["step_time_p95"], m["tracking_rmse"]
         col = colors[c["spec"]["method"]]
-        ax.errorbar([x], [y], xerr=[[0.0], [hi - x]], fmt="x" if c["spec"]["method"] == BASELINE
-                    else "o", color=col, ms=5, capsize=2, lw=1)
+        ax.errorbar(
+            [x],
+            [y],
+            xerr=[[0.0], [hi - x]],
+            fmt="x" if c["spec"]["method"] == BASELINE else "o",
+            color=col,
+            ms=5,
+            capsize=2,
+            lw=1,
+        )
         if c["id"] in best:
             ax.scatter([x], [y], s=140, facecolors="none", edgecolors="k", lw=1.2, zorder=4)
         if m["failed_steps"]:
             ax.annotate(f"{m['failed_steps']} failed", (x, y), fontsize=6, color="r")
-    top = max([c["metrics"]["tracking_rmse"] for c in cells
-               if c["ok"] and c["metrics"].get("tracking_rmse") is not None], default=1.0)
+    top = max(
+        [
+            c["metrics"]["tracking_rmse"]
+            for c in cells
+            if c["ok"] and c["metrics"].get("tracking_rmse") is not None
+        ],
+        default=1.0,
+    )
     ax.set_ylim(0.0, 1.15 * top)
-    _style(ax, f"closed loop: {title}", "step time [ms] (median, bar to p95)",
-           "tracking RMSE [m]", logy=False)
+    _style(
+        ax,
+        f"closed loop: {title}",
+        "step time [ms] (median, bar to p95)",
+        "tracking RMSE [m]",
+        logy=False,
+    )
 
 
 def _legend(fig, colors: dict, doc: dict) -> None:
     from matplotlib.lines import Line2D
 
     used = {c["spec"]["method"] for c in doc["cells"]}
-    handles = [Line2D([], [], color=col, marker="x" if m == BASELINE else "o", ls="",
-                      label="baseline (plain CasADi)" if m == BASELINE else m)
-               for m, col in colors.items() if m in used]
-    handles.append(Line2D([], [], color="k", marker="o", mfc="none", ms=10, ls="",
-                          label="best"))
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 4), fontsize=8,
-               frameon=False)
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=col,
+            marker="x" if m == BASELINE else "o",
+            ls="",
+            label="baseline (plain CasADi)" if m == BASELINE else m,
+        )
+        for m, col in colors.items()
+        if m in used
+    ]
+    handles.append(Line2D([], [], color="k", marker="o", mfc="none", ms=10, ls="", label="best"))
+    fig.legend(
+        handles=handles, loc="lower center", ncol=min(len(handles), 4), fontsize=8, frameon=False
+    )
 
 
 PANELS = ("pareto", "scaling", "closed_loop")
 
 
-def plot(doc: dict, path: str | Path, panels: tuple[str, ...] = PANELS,
-         tol: float = DEFAULT_TOL) -> Path | None:
+def plot(
+    doc: dict, path: str | Path, panels: tuple[str, ...] = PANELS, tol: float = DEFAULT_TOL
+) -> Path | None:
     """One figure with the requested panels (rows: Pareto per problem, time and iterations
     vs N per problem, closed-loop RMSE vs step time per scenario); None if nothing to show."""
     plt = _pyplot()
@@ -327,8 +448,9 @@ def plot(doc: dict, path: str | Path, panels: tuple[str, ...] = PANELS,
     rows: list[tuple[dict, Callable]] = []
     if "pareto" in panels and opened:
         rows.append((opened, lambda ax, k, cs: draw_pareto(ax, cs, colors, k, best)))
-    if "scaling" in panels and any(len({c["metrics"].get("N") for c in cs}) > 1
-                                   for cs in opened.values()):
+    if "scaling" in panels and any(
+        len({c["metrics"].get("N") for c in cs}) > 1 for cs in opened.values()
+    ):
         rows.append((opened, lambda ax, k, cs: draw_vs_N(ax, cs, colors, k, "time")))
         rows.append((opened, lambda ax, k, cs: draw_vs_N(ax, cs, colors, k, "iterations")))
     if "closed_loop" in panels and loops:
@@ -362,17 +484,21 @@ def best_summary(doc: dict, tol: float = DEFAULT_TOL) -> list[str]:
     for problem, cells in groups(doc, "open_loop").items():
         c = best_open_loop(cells, tol)
         if c is not None:
-            lines.append(f"{problem}: `{c['spec']['method']}` N={c['metrics']['N']}, "
-                         f"{_ms(c['timing']['solve_time_median'])} ms, accuracy error "
-                         f"{accuracy(c):.1e}, {c['metrics']['iterations']} iterations")
+            lines.append(
+                f"{problem}: `{c['spec']['method']}` N={c['metrics']['N']}, "
+                f"{_ms(c['timing']['solve_time_median'])} ms, accuracy error "
+                f"{accuracy(c):.1e}, {c['metrics']['iterations']} iterations"
+            )
     for scenario, cells in groups(doc, "closed_loop").items():
         c = best_closed_loop(cells)
         if c is not None:
             t = c["timing"]
-            lines.append(f"{scenario} (closed loop): `{c['spec']['method']}` N="
-                         f"{c['metrics']['N']}, step {_ms(t['step_time_median'])} ms median, "
-                         f"{_ms(t['step_time_p95'])} ms p95, RMSE "
-                         f"{c['metrics']['tracking_rmse']:.3g} m")
+            lines.append(
+                f"{scenario} (closed loop): `{c['spec']['method']}` N="
+                f"{c['metrics']['N']}, step {_ms(t['step_time_median'])} ms median, "
+                f"{_ms(t['step_time_p95'])} ms p95, RMSE "
+                f"{c['metrics']['tracking_rmse']:.3g} m"
+            )
     return lines
 
 
@@ -385,11 +511,17 @@ def markdown(doc: dict, path: str | Path, tol: float = DEFAULT_TOL) -> list[Path
     written = []
     figures = []
     for panel, caption in (
-        ("pareto", "Solve time against accuracy (re-simulation error), one panel per "
-         "problem; marker size grows with N, the dashed line is the Pareto front."),
+        (
+            "pareto",
+            "Solve time against accuracy (re-simulation error), one panel per "
+            "problem; marker size grows with N, the dashed line is the Pareto front.",
+        ),
         ("scaling", "Median solve time and Ipopt iterations against N for each method."),
-        ("closed_loop", "Closed loop: tracking RMSE against the per-step time (median, bar "
-         "to the 95th percentile)."),
+        (
+            "closed_loop",
+            "Closed loop: tracking RMSE against the per-step time (median, bar "
+            "to the 95th percentile).",
+        ),
     ):
         prefix = "" if path.stem.lower() == "readme" else f"{path.stem}_"
         png = plot(doc, path.with_name(f"{prefix}{panel}.png"), (panel,), tol)
@@ -398,7 +530,8 @@ def markdown(doc: dict, path: str | Path, tol: float = DEFAULT_TOL) -> list[Path
             figures.append(f"![{panel}]({png.name})\n\n{caption}")
     env = doc["environment"]
     lines = [
-        "# nmpc bench report", "",
+        "# nmpc bench report",
+        "",
         f"Command: `{doc['command']}`" if doc.get("command") else "",
         "",
         f"Run {doc['created']} in {doc['wall_time']:.0f} s with executor "
@@ -406,7 +539,8 @@ def markdown(doc: dict, path: str | Path, tol: float = DEFAULT_TOL) -> list[Path
         f"{env['cpu']} ({env['cpu_count']} CPUs), {env['platform']}; Python {env['python']}, "
         f"CasADi {env['casadi']}, Ipopt {env['ipopt']}, MuJoCo {env['mujoco']}, "
         f"NumPy {env['numpy']}, SciPy {env['scipy']}"
-        + (f", commit `{env['git_commit'][:10]}`" if env.get("git_commit") else "") + ".",
+        + (f", commit `{env['git_commit'][:10]}`" if env.get("git_commit") else "")
+        + ".",
         "",
         "Times are wall-clock; every other figure is reproducible (two runs of the same "
         "matrix agree on it). `x base` is the median solve time (open loop) or step time "
@@ -421,12 +555,20 @@ def markdown(doc: dict, path: str | Path, tol: float = DEFAULT_TOL) -> list[Path
         lines += ["## Best cells", ""] + [f"- {line}" for line in summary] + [""]
     opened, loops = open_rows(doc, tol), loop_rows(doc)
     if opened:
-        lines += [f"## Open loop (best: fastest with accuracy error <= {tol:g} and objective "
-                  "within 1 % of the median at its N)", "",
-                  markdown_table(OPEN_COLUMNS, opened), ""]
+        lines += [
+            f"## Open loop (best: fastest with accuracy error <= {tol:g} and objective "
+            "within 1 % of the median at its N)",
+            "",
+            markdown_table(OPEN_COLUMNS, opened),
+            "",
+        ]
     if loops:
-        lines += ["## Closed loop (best: smallest p95 step time within 10 % of the best "
-                  "RMSE)", "", markdown_table(LOOP_COLUMNS, loops), ""]
+        lines += [
+            "## Closed loop (best: smallest p95 step time within 10 % of the best RMSE)",
+            "",
+            markdown_table(LOOP_COLUMNS, loops),
+            "",
+        ]
     errors = [c for c in doc["cells"] if not c["ok"]]
     if errors:
         lines += ["## Cells that raised", ""] + [f"- `{c['id']}`: {c['error']}" for c in errors]

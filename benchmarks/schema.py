@@ -46,8 +46,10 @@ def validate(doc: dict, schema: dict | None = None, use_jsonschema: bool = True)
             pass
         else:
             validator = jsonschema.Draft202012Validator(schema)
-            errors = [f"{'/'.join(map(str, e.absolute_path))}: {e.message}"
-                      for e in validator.iter_errors(doc)]
+            errors = [
+                f"{'/'.join(map(str, e.absolute_path))}: {e.message}"
+                for e in validator.iter_errors(doc)
+            ]
             if errors:
                 raise SchemaError(errors)
             return

@@ -90,8 +90,9 @@ def build_matrix(
     for scenario in scenarios:
         extra = [BASELINE] if baseline and scenario in MODEL_SCENARIOS else []
         for method in list(loop_methods or methods) + extra:
-            specs.append(make_spec("closed_loop", scenario, method, N=loop_N, period=period,
-                                   **common))
+            specs.append(
+                make_spec("closed_loop", scenario, method, N=loop_N, period=period, **common)
+            )
     ids = [cell_id(s) for s in specs]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
@@ -155,8 +156,9 @@ def require_executor(executor: str) -> None:
         ) from err
 
 
-def _run_ray(specs: list[dict], jobs: int, address: str | None,
-             done: Callable[[dict], None]) -> list[dict]:
+def _run_ray(
+    specs: list[dict], jobs: int, address: str | None, done: Callable[[dict], None]
+) -> list[dict]:
     """Ray tasks, one CPU each: on ``address`` or on a local single-node cluster of ``jobs``
     CPUs started (and stopped) here."""
     require_executor("ray")
@@ -165,8 +167,9 @@ def _run_ray(specs: list[dict], jobs: int, address: str | None,
     started = not ray.is_initialized()
     if started:
         kwargs = {"address": address} if address else {"num_cpus": jobs}
-        ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
-                 **kwargs)
+        ray.init(
+            include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, **kwargs
+        )
     try:
         task = ray.remote(num_cpus=1)(run_cell)
         pending = [task.remote(s) for s in specs]
@@ -181,8 +184,9 @@ def _run_ray(specs: list[dict], jobs: int, address: str | None,
             ray.shutdown()
 
 
-def _run_dask(specs: list[dict], jobs: int, address: str | None,
-              done: Callable[[dict], None]) -> list[dict]:
+def _run_dask(
+    specs: list[dict], jobs: int, address: str | None, done: Callable[[dict], None]
+) -> list[dict]:
     """Dask futures on the scheduler at ``address`` or on a local cluster of ``jobs``
     single-threaded worker processes started (and stopped) here."""
     require_executor("dask")
@@ -191,8 +195,9 @@ def _run_dask(specs: list[dict], jobs: int, address: str | None,
 
     cluster = None
     if address is None:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
+        )
     client = Client(address or cluster)
     try:
         futures = client.map(run_cell, specs, pure=False)
@@ -221,18 +226,29 @@ def run_suite(
     cells = run_cells(specs, jobs, executor, address, on_result)
     attach_baseline_ratios(cells)
     wall = (dt.datetime.now(dt.timezone.utc) - start).total_seconds()
-    return {"schema": SCHEMA_ID, "created": start.isoformat(timespec="seconds"),
-            "command": command, "settings": {"jobs": jobs, "executor": executor},
-            "environment": environment(), "wall_time": wall, "cells": cells}
+    return {
+        "schema": SCHEMA_ID,
+        "created": start.isoformat(timespec="seconds"),
+        "command": command,
+        "settings": {"jobs": jobs, "executor": executor},
+        "environment": environment(),
+        "wall_time": wall,
+        "cells": cells,
+    }
 
 
 def attach_baseline_ratios(cells: list[dict]) -> None:
     """timing['vs_baseline']: the cell's median solve time (open loop) or median step time
     (closed loop) over the baseline's on the same problem, N and options."""
+
     def key(c: dict) -> tuple:
         s = c["spec"]
-        return (s["mode"], s["problem"], c["metrics"].get("N"),
-                json.dumps(s["options"], sort_keys=True))
+        return (
+            s["mode"],
+            s["problem"],
+            c["metrics"].get("N"),
+            json.dumps(s["options"], sort_keys=True),
+        )
 
     field = {"open_loop": "solve_time_median", "closed_loop": "step_time_median"}
     base = {key(c): c for c in cells if c["ok"] and c["spec"]["method"] == BASELINE}
@@ -277,8 +293,14 @@ def _version(package: str) -> str | None:
 
 def _git_commit() -> str | None:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, timeout=5, check=True)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).resolve().parent,
+            timeout=5,
+            check=True,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout.strip() or None
@@ -295,10 +317,19 @@ def environment() -> dict:
         mj = mujoco.__version__
     except ImportError:
         mj = None
-    return {"python": platform.python_version(), "platform": platform.platform(),
-            "cpu": _cpu(), "cpu_count": os.cpu_count(), "casadi": casadi.__version__,
-            "ipopt": ipopt_version(), "mujoco": mj, "numpy": np.__version__,
-            "scipy": scipy.__version__, "nmpc": _version("nmpc"), "git_commit": _git_commit()}
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu": _cpu(),
+        "cpu_count": os.cpu_count(),
+        "casadi": casadi.__version__,
+        "ipopt": ipopt_version(),
+        "mujoco": mj,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "nmpc": _version("nmpc"),
+        "git_commit": _git_commit(),
+    }
 
 
 def save(doc: dict, path: str | Path) -> list[Path]:
@@ -322,9 +353,13 @@ def load(path: str | Path) -> dict:
 
 def flat_row(cell: dict) -> dict:
     """One CSV row: id, spec, ok, error, then every scalar metric and timing."""
-    row = {"id": cell["id"], **{k: v for k, v in cell["spec"].items() if k != "options"},
-           "options": json.dumps(cell["spec"]["options"], sort_keys=True),
-           "ok": cell["ok"], "error": cell["error"]}
+    row = {
+        "id": cell["id"],
+        **{k: v for k, v in cell["spec"].items() if k != "options"},
+        "options": json.dumps(cell["spec"]["options"], sort_keys=True),
+        "ok": cell["ok"],
+        "error": cell["error"],
+    }
     for group in ("metrics", "timing"):
         for k, v in cell[group].items():
             if not isinstance(v, (list, dict)):
@@ -357,8 +392,12 @@ def _diff(x, y, where: str, rtol: float, atol: float, out: list[str]) -> None:
             out.append(f"{where}: {len(x)} vs {len(y)} entries")
         for i, (p, q) in enumerate(zip(x, y, strict=False)):
             _diff(p, q, f"{where}[{i}]", rtol, atol, out)
-    elif (isinstance(x, float) or isinstance(y, float)) and not isinstance(x, bool) \
-            and isinstance(x, (int, float)) and isinstance(y, (int, float)):
+    elif (
+        (isinstance(x, float) or isinstance(y, float))
+        and not isinstance(x, bool)
+        and isinstance(x, (int, float))
+        and isinstance(y, (int, float))
+    ):
         if not abs(x - y) <= atol + rtol * abs(y):
             out.append(f"{where}: {x!r} vs {y!r}")
     elif x != y:

@@ -7,5 +7,12 @@ from .plant import ModelPlant, Plant
 from .trace import Trace
 
 __all__ = [
-    "MPC", "Controller", "Feedback", "ModelPlant", "Plant", "StepInfo", "Trace", "closed_loop",
+    "MPC",
+    "Controller",
+    "Feedback",
+    "ModelPlant",
+    "Plant",
+    "StepInfo",
+    "Trace",
+    "closed_loop",
 ]

@@ -59,8 +59,10 @@ class ILQR(Controller):
         if prob.free_final_time:
             raise ValueError("iLQR needs a fixed horizon")
         if prob.h.numel_out(0) or prob.e.numel_out(0):
-            raise ValueError("iLQR handles control bounds only: the OCP has path or final "
-                             "constraints (use MPC with an NLP transcription)")
+            raise ValueError(
+                "iLQR handles control bounds only: the OCP has path or final "
+                "constraints (use MPC with an NLP transcription)"
+            )
         self.prob, self.N, self.dt = prob, int(N), float(dt)
         self.nx, self.nu = prob.nx, prob.nu
         self.max_iter, self.tol, self.mu0 = max_iter, tol, mu
@@ -88,11 +90,12 @@ class ILQR(Controller):
         ua = ca.fmin(ca.fmax(ua, ca.DM(prob.u_lb)), ca.DM(prob.u_ub))
         F = ca.Function("F", [x, u, t, R], [xn, c])
         xa, ca_ = F(x, ua, t, R)
-        self._roll = ca.Function(
-            "roll", [x, ub, xb, kf, Kf, t, R, alpha], [xa, ua, ca_]
-        ).mapaccum("rollout", self.N, [0], [0])
+        self._roll = ca.Function("roll", [x, ub, xb, kf, Kf, t, R, alpha], [xa, ua, ca_]).mapaccum(
+            "rollout", self.N, [0], [0]
+        )
         self._D = ca.Function(
-            "D", [x, u, t, R],
+            "D",
+            [x, u, t, R],
             [ca.jacobian(xn, x), ca.jacobian(xn, u), ca.gradient(c, z), ca.hessian(c, z)[0]],
         ).map(self.N)
         xT, rT = ca.SX.sym("xT", self.nx), ca.SX.sym("rT", prob.nr)
@@ -198,11 +201,16 @@ class ILQR(Controller):
         start = time.perf_counter()
         res = self.plan(x, t, U0)
         self._U = res.u
-        self.last = StepInfo(success=res.converged, status="converged" if res.converged else
-                             "max_iter", iterations=res.iterations,
-                             solve_time=time.perf_counter() - start, cost=res.cost,
-                             plan_t=t + self.dt * np.arange(self.N + 1), plan_x=res.x,
-                             plan_u=res.u)
+        self.last = StepInfo(
+            success=res.converged,
+            status="converged" if res.converged else "max_iter",
+            iterations=res.iterations,
+            solve_time=time.perf_counter() - start,
+            cost=res.cost,
+            plan_t=t + self.dt * np.arange(self.N + 1),
+            plan_x=res.x,
+            plan_u=res.u,
+        )
         return res.u[0]
 
     def reset(self) -> None:

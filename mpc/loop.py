@@ -43,8 +43,10 @@ def closed_loop(
         raise ValueError(f"closed_loop needs at least one step, got {steps}")
     x, t = plant.state, plant.t
     ts, xs, us, plans, plan_ts, margins = [t], [x], [], [], [], []
-    stats = {k: [] for k in ("solve_time", "step_time", "iterations", "success", "fallback",
-                             "status", "cost")}
+    stats = {
+        k: []
+        for k in ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
+    }
     bar = _progress(steps) if progress else None
     for i in range(steps):
         start = time.perf_counter()
@@ -52,10 +54,15 @@ def closed_loop(
         elapsed = time.perf_counter() - start
         info = controller.last
         margins.append(controller.margins(x, u, t))
-        for key, val in (("solve_time", info.solve_time), ("step_time", elapsed),
-                         ("iterations", info.iterations), ("success", info.success),
-                         ("fallback", info.fallback), ("status", info.status),
-                         ("cost", info.cost)):
+        for key, val in (
+            ("solve_time", info.solve_time),
+            ("step_time", elapsed),
+            ("iterations", info.iterations),
+            ("success", info.success),
+            ("fallback", info.fallback),
+            ("status", info.status),
+            ("cost", info.cost),
+        ):
             stats[key].append(val)
         if info.plan_x is not None:
             plans.append(info.plan_x)
@@ -87,7 +94,8 @@ def closed_loop(
         fallback=np.array(stats["fallback"], dtype=bool),
         status=[str(s) for s in stats["status"]],
         cost=np.array(stats["cost"], dtype=float),
-        margins=np.array(margins) if margins and all(m.size == margins[0].size for m in margins)
+        margins=np.array(margins)
+        if margins and all(m.size == margins[0].size for m in margins)
         else None,
         state_names=list(getattr(getattr(controller, "prob", None), "state_names", [])),
         control_names=list(getattr(getattr(controller, "prob", None), "control_names", [])),

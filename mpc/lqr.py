@@ -120,10 +120,18 @@ def linearize(ocp: OCP | CompiledOCP, x_ref, u_ref, params: dict | None = None, 
     L = prob.L(x, u, p, t, r)
     l = prob.l(x, u, p, t, r)
     fn = ca.Function(
-        "lin", [x, u],
-        [ca.jacobian(f, x), ca.jacobian(f, u), ca.hessian(L, x)[0], ca.hessian(L, u)[0],
-         ca.jacobian(ca.gradient(L, x), u), ca.hessian(l, x)[0], ca.hessian(l, u)[0],
-         ca.jacobian(ca.gradient(l, x), u)],
+        "lin",
+        [x, u],
+        [
+            ca.jacobian(f, x),
+            ca.jacobian(f, u),
+            ca.hessian(L, x)[0],
+            ca.hessian(L, u)[0],
+            ca.jacobian(ca.gradient(L, x), u),
+            ca.hessian(l, x)[0],
+            ca.hessian(l, u)[0],
+            ca.jacobian(ca.gradient(l, x), u),
+        ],
     )
     out = [np.array(v) for v in fn(np.asarray(x_ref, float), np.asarray(u_ref, float))]
     A, B = out[0], out[1]
@@ -162,8 +170,18 @@ class LQR(Controller):
     period dt, DARE) or 'finite' (differential Riccati over the OCP's horizon, K(t)).
     """
 
-    def __init__(self, K, x_ref, u_ref, dt: float, u_lb=None, u_ub=None, P=None,
-                 schedule: FiniteHorizonLQR | None = None, t0: float = 0.0) -> None:
+    def __init__(
+        self,
+        K,
+        x_ref,
+        u_ref,
+        dt: float,
+        u_lb=None,
+        u_ub=None,
+        P=None,
+        schedule: FiniteHorizonLQR | None = None,
+        t0: float = 0.0,
+    ) -> None:
         self.t0 = float(t0)
         self.K = np.atleast_2d(np.asarray(K, float))
         self.nu, self.nx = self.K.shape
@@ -195,10 +213,16 @@ class LQR(Controller):
             T = float(prob.time)
             x = ca.SX.sym("x", prob.nx)
             p = prob.parameter_vector(params)
-            Qf = np.array(ca.evalf(ca.substitute(
-                0.5 * ca.hessian(prob.E(x, p, T, np.zeros(prob.nr)), x)[0], x, ca.DM(x_ref))))
-            sched = finite_horizon_lqr(lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt,
-                                       Qf, T)
+            Qf = np.array(
+                ca.evalf(
+                    ca.substitute(
+                        0.5 * ca.hessian(prob.E(x, p, T, np.zeros(prob.nr)), x)[0], x, ca.DM(x_ref)
+                    )
+                )
+            )
+            sched = finite_horizon_lqr(
+                lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt, Qf, T
+            )
             return cls(sched.K[0], x_ref, u_ref, dt, schedule=sched, t0=prob.t0, **bounds)
         raise ValueError(f"kind must be 'continuous', 'discrete' or 'finite', got {kind!r}")
 

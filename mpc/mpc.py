@@ -182,8 +182,13 @@ class MPC(Controller):
         if self._x0_slot is not None:
             w0[self._x0_slot] = x / nlp.x_scale
         res = self.solver.solve(p, w0, lam_x, lam_g)
-        info = StepInfo(success=res.success, status=res.status, iterations=res.iterations,
-                        solve_time=res.solve_time, cost=res.f)
+        info = StepInfo(
+            success=res.success,
+            status=res.status,
+            iterations=res.iterations,
+            solve_time=res.solve_time,
+            cost=res.f,
+        )
         if res.success:
             self._w, self._lam_x, self._lam_g = res.w, res.lam_x, res.lam_g
             t_plan, X, U = (np.array(v) for v in nlp.trajectory(res.w, p))
@@ -231,4 +236,3 @@ class MPC(Controller):
     def plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The last accepted plan (times, states (N+1, nx), controls (N, nu))."""
         return self._plan
-

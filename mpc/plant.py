@@ -71,10 +71,10 @@ class ModelPlant(Plant):
         ode = h * prob.f(x, u, self.p, t + s * h, r)
         if integrator == "cvodes":
             dae = {"x": x, "p": ca.vertcat(u, t, h), "t": s, "ode": ode}
-            F = ca.integrator("plant", "cvodes", dae, 0.0, 1.0,
-                              {"abstol": 1e-10, "reltol": 1e-10})
+            F = ca.integrator("plant", "cvodes", dae, 0.0, 1.0, {"abstol": 1e-10, "reltol": 1e-10})
             self._step = lambda xv, uv, tv, dt: np.array(
-                F(x0=xv, p=np.concatenate([uv, [tv, dt]]))["xf"]).ravel()
+                F(x0=xv, p=np.concatenate([uv, [tv, dt]]))["xf"]
+            ).ravel()
         else:
             fs = ca.Function("f", [x, u, t, s, h], [ode])
             xk = x

@@ -160,8 +160,14 @@ def draw_controls(ax: Axes, trace: Trace, idx: Sequence[int]) -> None:
     """Controls ``idx`` as held steps over each interval, with finite limits dashed."""
     names = component_names(trace.control_names, trace.u.shape[1], "u")
     for k, i in enumerate(idx):
-        ax.stairs(trace.u[:, i], trace.t, color=f"C{k}", lw=1.4, baseline=None,
-                  label=split_unit(names[i])[0])
+        ax.stairs(
+            trace.u[:, i],
+            trace.t,
+            color=f"C{k}",
+            lw=1.4,
+            baseline=None,
+            label=split_unit(names[i])[0],
+        )
     label = "limit"
     for bounds in (trace.u_lb, trace.u_ub):
         if bounds is None:
@@ -188,10 +194,17 @@ def draw_margins(ax: Axes, trace: Trace) -> None:
     ax.axhline(0.0, color="0.2", lw=0.8)
     violated = worst < 0
     if violated.any():
-        ax.fill_between(t, worst, 0.0, where=violated, color="tab:red", alpha=0.3, lw=0,
-                        interpolate=True)
-        ax.plot(t[violated], worst[violated], "o", color="tab:red", ms=3,
-                label=f"violated (max {-np.nanmin(worst):.2g})")
+        ax.fill_between(
+            t, worst, 0.0, where=violated, color="tab:red", alpha=0.3, lw=0, interpolate=True
+        )
+        ax.plot(
+            t[violated],
+            worst[violated],
+            "o",
+            color="tab:red",
+            ms=3,
+            label=f"violated (max {-np.nanmin(worst):.2g})",
+        )
     ax.set_ylabel("constraint margin")
     ax.legend(loc="best", fontsize=7)
 
@@ -206,8 +219,15 @@ def draw_solve_time(ax: Axes, trace: Trace, log: bool | None = None) -> None:
     t = trace.t[:K]
     ax.set_ylabel("time per step [ms]")
     if st.size == 0:
-        ax.text(0.5, 0.5, "no solver statistics", transform=ax.transAxes, ha="center",
-                va="center", color="0.4")
+        ax.text(
+            0.5,
+            0.5,
+            "no solver statistics",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="0.4",
+        )
         return
     if len(trace.step_time):
         ax.plot(t, 1e3 * np.asarray(trace.step_time), color="0.6", lw=0.8, label="step (total)")
@@ -215,11 +235,25 @@ def draw_solve_time(ax: Axes, trace: Trace, log: bool | None = None) -> None:
     ax.axhline(np.median(st), color="C0", ls=":", lw=0.9, label=f"median {np.median(st):.3g} ms")
     failed, fallback = failure_masks(trace)
     if failed.any():
-        ax.plot(t[failed], st[failed], "x", color="tab:red", ms=6, mew=1.5,
-                label=f"failed ({failed.sum()})")
+        ax.plot(
+            t[failed],
+            st[failed],
+            "x",
+            color="tab:red",
+            ms=6,
+            mew=1.5,
+            label=f"failed ({failed.sum()})",
+        )
     if fallback.any():
-        ax.plot(t[fallback], st[fallback], "v", color="tab:orange", ms=5, mfc="none",
-                label=f"fallback ({fallback.sum()})")
+        ax.plot(
+            t[fallback],
+            st[fallback],
+            "v",
+            color="tab:orange",
+            ms=5,
+            mfc="none",
+            label=f"fallback ({fallback.sum()})",
+        )
     positive = st[st > 0]
     if log is None:
         log = positive.size > 0 and positive.max() > 30 * positive.min()

@@ -85,13 +85,29 @@ class Trace:
         if path.suffix == ".csv":
             with path.open("w", newline="") as fh:
                 w = csv.writer(fh)
-                w.writerow(["t", *self.state_names, *self.control_names, "solve_time",
-                            "iterations", "success", "fallback", "status"])
+                w.writerow(
+                    [
+                        "t",
+                        *self.state_names,
+                        *self.control_names,
+                        "solve_time",
+                        "iterations",
+                        "success",
+                        "fallback",
+                        "status",
+                    ]
+                )
                 for i in range(len(self.t)):
                     row = [self.t[i], *self.x[i]]
                     if i < self.steps:
-                        row += [*self.u[i], self.solve_time[i], self.iterations[i],
-                                int(self.success[i]), int(self.fallback[i]), self.status[i]]
+                        row += [
+                            *self.u[i],
+                            self.solve_time[i],
+                            self.iterations[i],
+                            int(self.success[i]),
+                            int(self.fallback[i]),
+                            self.status[i],
+                        ]
                     w.writerow(row)
             return
         arrays = {k: v for k, v in self.__dict__.items() if v is not None}

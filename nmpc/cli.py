@@ -23,8 +23,10 @@ from . import __version__
 #: closed-loop scenarios of ``nmpc sim`` (named here so that building the parser does not import
 #: MuJoCo; ``tests/test_cli.py`` checks them against ``nmpc.sims.scenarios.SCENARIOS``); the
 #: first of each vehicle is its default
-SCENARIO_NAMES = {"drone": ("figure8", "hover", "point", "obstacle"),
-                  "car": ("circle", "track", "lane_change")}
+SCENARIO_NAMES = {
+    "drone": ("figure8", "hover", "point", "obstacle"),
+    "car": ("circle", "track", "lane_change"),
+}
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -40,8 +42,12 @@ class DeprecatedAlias(argparse.Action):
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
-        warnings.warn(f"{option_string} is deprecated and will be removed in the next release; "
-                      f"use {self.new}", FutureWarning, stacklevel=2)
+        warnings.warn(
+            f"{option_string} is deprecated and will be removed in the next release; "
+            f"use {self.new}",
+            FutureWarning,
+            stacklevel=2,
+        )
         if self.nargs == 0:
             values = self.const
         if self.append:
@@ -54,24 +60,35 @@ def _alias(p, old: str, new: str, dest: str, **kwargs) -> None:
 
 
 def _subparser(sub, name: str, summary: str, description: str, examples: str):
-    return sub.add_parser(name, help=summary, description=f"{description}\n\nexamples:\n{examples}",
-                          formatter_class=_Formatter)
+    return sub.add_parser(
+        name,
+        help=summary,
+        description=f"{description}\n\nexamples:\n{examples}",
+        formatter_class=_Formatter,
+    )
 
 
 def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = False) -> None:
     """The flags every running subcommand shares, spelled the same way."""
     if repeatable:
         p.add_argument("--method", action="append", metavar="SPEC;SPEC", help=method_help)
-        p.add_argument("-N", "--intervals", action="append", metavar="10,20,50",
-                       help=intervals_help)
+        p.add_argument(
+            "-N", "--intervals", action="append", metavar="10,20,50", help=intervals_help
+        )
         _alias(p, "--methods", "--method", "method", append=True, metavar="SPEC;SPEC")
         _alias(p, "--N", "-N/--intervals", "intervals", append=True, metavar="10,20,50")
     else:
         p.add_argument("--method", default="multiple_shooting", metavar="SPEC", help=method_help)
-        p.add_argument("-N", "--intervals", type=int, default=None, metavar="N",
-                       help=intervals_help)
-    p.add_argument("--solver-option", action="append", default=[], metavar="KEY=VALUE",
-                   help="a solver option such as max_iter=100 or tol=1e-8 (repeatable)")
+        p.add_argument(
+            "-N", "--intervals", type=int, default=None, metavar="N", help=intervals_help
+        )
+    p.add_argument(
+        "--solver-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a solver option such as max_iter=100 or tol=1e-8 (repeatable)",
+    )
     p.add_argument("--plot", metavar="FILE", default=None, help="write a figure (.png, .pdf, ...)")
     p.add_argument("-v", "--verbose", action="store_true", help="print the solver's output")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -79,7 +96,9 @@ def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = Fals
 
 def _solve_parser(sub) -> None:
     p = _subparser(
-        sub, "solve", "solve a library problem once (a transcription or an exact method)",
+        sub,
+        "solve",
+        "solve a library problem once (a transcription or an exact method)",
         "Solve one problem of the library (nmpc list shows them) with a transcription and Ipopt,\n"
         "print the solution's summary and its re-simulation error, or solve it by an exact\n"
         "method (hjb, pontryagin) where that applies.",
@@ -89,16 +108,25 @@ def _solve_parser(sub) -> None:
         "  nmpc solve min_time_double_integrator --method hjb:nodes=121 --plot hjb.png",
     )
     p.add_argument("problem", help="a problem of nmpc list")
-    _common(p, method_help="transcription name[:key=value,...], or hjb[:key=value] or pontryagin",
-            intervals_help="number of intervals (default: the problem's own)")
-    p.add_argument("--out", metavar="FILE", default=None,
-                   help="write the solution: .npz (arrays) or .json (summary and trajectories)")
+    _common(
+        p,
+        method_help="transcription name[:key=value,...], or hjb[:key=value] or pontryagin",
+        intervals_help="number of intervals (default: the problem's own)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        default=None,
+        help="write the solution: .npz (arrays) or .json (summary and trajectories)",
+    )
     p.set_defaults(func=_run_solve)
 
 
 def _list_parser(sub) -> None:
     p = _subparser(
-        sub, "list", "list the problems, scenarios and methods",
+        sub,
+        "list",
+        "list the problems, scenarios and methods",
         "List every problem and scenario that a subcommand accepts, the transcriptions with\n"
         "their options, and the exact methods with where each applies.",
         "  nmpc list",
@@ -109,7 +137,9 @@ def _list_parser(sub) -> None:
 def _sim_parser(sub) -> None:
     names = "; ".join(f"{v}: {', '.join(s)}" for v, s in SCENARIO_NAMES.items())
     p = _subparser(
-        sub, "sim", "closed-loop NMPC of a MuJoCo quadrotor or car",
+        sub,
+        "sim",
+        "closed-loop NMPC of a MuJoCo quadrotor or car",
         "Run one scenario in MuJoCo: the controller solves the OCP from the measured state every\n"
         "control period; print the summary, and write a figure, a video and the trace.\n"
         f"Scenarios: {names}.",
@@ -118,36 +148,57 @@ def _sim_parser(sub) -> None:
         "  nmpc sim car --scenario circle --noise 0.01 --delay 1 --out car.npz",
     )
     p.add_argument("vehicle", choices=sorted(SCENARIO_NAMES))
-    p.add_argument("--scenario", default=None,
-                   help="scenario name (default: figure8 for the drone, circle for the car)")
-    _common(p, method_help="transcription name[:key=value,...], e.g. "
-                           "collocation:degree=3,scheme=radau",
-            intervals_help="number of horizon intervals (default: the scenario's, 20 or 30)")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario name (default: figure8 for the drone, circle for the car)",
+    )
+    _common(
+        p,
+        method_help="transcription name[:key=value,...], e.g. collocation:degree=3,scheme=radau",
+        intervals_help="number of horizon intervals (default: the scenario's, 20 or 30)",
+    )
     _alias(p, "--horizon", "-N/--intervals", "intervals", type=int, metavar="N")
-    p.add_argument("--dt", type=float, default=None,
-                   help="control period in s, a multiple of the 2 ms physics step (default 0.05)")
+    p.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help="control period in s, a multiple of the 2 ms physics step (default 0.05)",
+    )
     p.add_argument("--duration", type=float, default=None, help="simulated seconds")
     p.add_argument("--video", metavar="FILE", default=None, help="write a video (.mp4 or .gif)")
-    p.add_argument("--out", metavar="FILE", default=None,
-                   help="write the closed-loop trace (.npz or .csv)")
+    p.add_argument(
+        "--out", metavar="FILE", default=None, help="write the closed-loop trace (.npz or .csv)"
+    )
     _alias(p, "--trace", "--out", "out", metavar="FILE")
     _alias(p, "--no-progress", "-q/--quiet", "quiet", nargs=0, const=True)
     p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
     g = p.add_argument_group("deliberate model mismatch")
     g.add_argument("--noise", type=float, default=0.0, help="measurement noise std on each state")
     g.add_argument("--delay", type=int, default=0, help="actuation delay in control periods")
-    g.add_argument("--wind", type=float, nargs=3, default=(0.0, 0.0, 0.0),
-                   metavar=("FX", "FY", "FZ"), help="constant world force on the vehicle (N)")
+    g.add_argument(
+        "--wind",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.0),
+        metavar=("FX", "FY", "FZ"),
+        help="constant world force on the vehicle (N)",
+    )
     g.add_argument("--payload", type=float, default=0.0, help="mass added to the body (kg)")
     g.add_argument("--friction", type=float, default=1.0, help="factor on all friction")
-    g.add_argument("--no-estimate", action="store_true",
-                   help="plain MPC without the online disturbance estimate")
+    g.add_argument(
+        "--no-estimate",
+        action="store_true",
+        help="plain MPC without the online disturbance estimate",
+    )
     p.set_defaults(func=_run_sim)
 
 
 def _bench_parser(sub) -> None:
     p = _subparser(
-        sub, "bench", "benchmark transcriptions open and closed loop",
+        sub,
+        "bench",
+        "benchmark transcriptions open and closed loop",
         "Run a matrix of problems x methods x N open loop, and scenarios x methods closed loop;\n"
         "print the tables and write JSON, CSV, plots and a markdown report. Method specs contain\n"
         "commas, so several specs in one --method are separated by ';' (or repeat the flag).\n"
@@ -159,52 +210,96 @@ def _bench_parser(sub) -> None:
         "  nmpc bench --scenarios car_circle --loop-method multiple_shooting --jobs 2",
     )
     p.add_argument("--list", action="store_true", help="list problems, scenarios and methods")
-    p.add_argument("--quick", action="store_true",
-                   help="the smoke matrix: every transcription on four problems, P3 and the "
-                        "MuJoCo car in closed loop")
-    p.add_argument("--problems", action="append", metavar="A,B",
-                   help="open-loop problems, comma-separated (repeatable)")
-    p.add_argument("--scenarios", action="append", metavar="A,B",
-                   help="closed-loop scenarios, comma-separated (repeatable): quadrotor_hover, "
-                        "car_circle (P2 and P3 of benchmarks/PROBLEMS.md), mujoco:VEHICLE/NAME")
-    _common(p, repeatable=True,
-            method_help="transcription specs name[:key=value,...], separated by ';' "
-                        "(repeatable)",
-            intervals_help="open-loop numbers of intervals (default 10,20,50; --quick: each "
-                           "problem's own)")
-    p.add_argument("--loop-method", action="append", metavar="SPEC;SPEC",
-                   help="closed-loop methods (default: --method)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="the smoke matrix: every transcription on four problems, P3 and the "
+        "MuJoCo car in closed loop",
+    )
+    p.add_argument(
+        "--problems",
+        action="append",
+        metavar="A,B",
+        help="open-loop problems, comma-separated (repeatable)",
+    )
+    p.add_argument(
+        "--scenarios",
+        action="append",
+        metavar="A,B",
+        help="closed-loop scenarios, comma-separated (repeatable): quadrotor_hover, "
+        "car_circle (P2 and P3 of benchmarks/PROBLEMS.md), mujoco:VEHICLE/NAME",
+    )
+    _common(
+        p,
+        repeatable=True,
+        method_help="transcription specs name[:key=value,...], separated by ';' (repeatable)",
+        intervals_help="open-loop numbers of intervals (default 10,20,50; --quick: each "
+        "problem's own)",
+    )
+    p.add_argument(
+        "--loop-method",
+        action="append",
+        metavar="SPEC;SPEC",
+        help="closed-loop methods (default: --method)",
+    )
     _alias(p, "--loop-methods", "--loop-method", "loop_method", append=True, metavar="SPEC;SPEC")
-    p.add_argument("--loop-intervals", type=int, default=None, metavar="N",
-                   help="closed-loop horizon intervals (default: each scenario's own)")
+    p.add_argument(
+        "--loop-intervals",
+        type=int,
+        default=None,
+        metavar="N",
+        help="closed-loop horizon intervals (default: each scenario's own)",
+    )
     _alias(p, "--loop-N", "--loop-intervals", "loop_intervals", type=int, metavar="N")
-    p.add_argument("--repeat", type=int, default=None,
-                   help="timed solves after one warm-up (default 5, --quick 3)")
-    p.add_argument("--period", type=float, default=None,
-                   help="control period [s] a closed-loop step must meet (default: its dt)")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=None,
+        help="timed solves after one warm-up (default 5, --quick 3)",
+    )
+    p.add_argument(
+        "--period",
+        type=float,
+        default=None,
+        help="control period [s] a closed-loop step must meet (default: its dt)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of every cell")
-    p.add_argument("--no-baseline", action="store_true",
-                   help="leave out the plain-CasADi baseline cells")
-    p.add_argument("--tol", type=float, default=None,
-                   help="accuracy error a best cell may have (default 1e-2)")
+    p.add_argument(
+        "--no-baseline", action="store_true", help="leave out the plain-CasADi baseline cells"
+    )
+    p.add_argument(
+        "--tol", type=float, default=None, help="accuracy error a best cell may have (default 1e-2)"
+    )
     p.add_argument("--out", metavar="FILE", help="write the results (.json, and .csv next to it)")
-    p.add_argument("--report", metavar="FILE",
-                   help="write a markdown report with tables and plots (PNGs next to it)")
+    p.add_argument(
+        "--report",
+        metavar="FILE",
+        help="write a markdown report with tables and plots (PNGs next to it)",
+    )
     p.add_argument("--jobs", type=int, default=1, help="parallel workers")
-    p.add_argument("--executor", choices=("local", "ray", "dask"), default="local",
-                   help="local (a process pool when --jobs > 1), or the ray / dask extras")
-    p.add_argument("--address", default=None,
-                   help="ray or dask cluster to use (default: a local single-node cluster)")
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray", "dask"),
+        default="local",
+        help="local (a process pool when --jobs > 1), or the ray / dask extras",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="ray or dask cluster to use (default: a local single-node cluster)",
+    )
     p.set_defaults(func=_run_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``nmpc`` parser with its subcommands solve, list, sim and bench."""
     parser = argparse.ArgumentParser(
-        prog="nmpc", formatter_class=_Formatter,
+        prog="nmpc",
+        formatter_class=_Formatter,
         description=__doc__.split("\n\n", 1)[0] + "\n\nexamples:\n  nmpc list\n"
         "  nmpc solve cartpole_swingup --method collocation\n"
-        "  nmpc sim drone --scenario hover --plot hover.png\n  nmpc bench --quick")
+        "  nmpc sim drone --scenario hover --plot hover.png\n  nmpc bench --quick",
+    )
     parser.add_argument("--version", action="version", version=f"nmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _solve_parser(sub)

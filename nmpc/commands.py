@@ -11,11 +11,11 @@ import numpy as np
 #: the exact methods of ``nmpc solve --method``, with where each applies
 EXACT_METHODS: dict[str, str] = {
     "hjb": "semi-Lagrangian HJB value iteration on a grid (nmpc.ocp.hjb): 1 to 3 states, "
-           "bounded controls, no path constraints; a fixed horizon with a terminal cost, or "
-           "minimum time to a fixed final state",
+    "bounded controls, no path constraints; a fixed horizon with a terminal cost, or "
+    "minimum time to a fixed final state",
     "pontryagin": "the minimum principle as a boundary value problem (nmpc.ocp.pontryagin): "
-                  "a closed-form minimiser of H in u (quadratic, smooth convex or bang-bang), "
-                  "fixed initial state, no path constraints",
+    "a closed-form minimiser of H in u (quadratic, smooth convex or bang-bang), "
+    "fixed initial state, no path constraints",
 }
 
 
@@ -23,8 +23,10 @@ def _refuse(args: argparse.Namespace, method: str, flags: dict[str, object]) -> 
     """A flag given for a method it does not apply to is an error naming the flag."""
     for flag, value in flags.items():
         if value:
-            raise ValueError(f"{flag} does not apply to --method {method}: the exact methods "
-                             "take their options in the spec, for example hjb:nodes=121")
+            raise ValueError(
+                f"{flag} does not apply to --method {method}: the exact methods "
+                "take their options in the spec, for example hjb:nodes=121"
+            )
 
 
 def solve_exact(ocp, args: argparse.Namespace, x0=None) -> int:
@@ -35,13 +37,22 @@ def solve_exact(ocp, args: argparse.Namespace, x0=None) -> int:
     from .transcription.base import parse_spec
 
     name, opts = parse_spec(args.method)
-    _refuse(args, name, {"-N/--intervals": args.intervals is not None,
-                         "--solver-option": args.solver_option, "--out": args.out})
+    _refuse(
+        args,
+        name,
+        {
+            "-N/--intervals": args.intervals is not None,
+            "--solver-option": args.solver_option,
+            "--out": args.out,
+        },
+    )
     if name == "hjb":
         sol = solve_ocp(ocp, **opts)
         x0 = ocp.compile().x0 if x0 is None else x0
-        print(f"method      HJB value iteration on {'x'.join(str(g.size) for g in sol.grid)} "
-              f"nodes, {sol.controls.shape[0]} controls, dt {sol.dt:g} s")
+        print(
+            f"method      HJB value iteration on {'x'.join(str(g.size) for g in sol.grid)} "
+            f"nodes, {sol.controls.shape[0]} controls, dt {sol.dt:g} s"
+        )
         print(f"iterations  {sol.iterations} (converged: {sol.converged})")
         if x0 is not None:
             print(f"V(x0)       {float(sol.value(x0)):.6g}")
@@ -77,14 +88,15 @@ def cmd_solve(args: argparse.Namespace) -> int:
         return solve_exact(ocp, args, x0)
     N = args.intervals if args.intervals is not None else ocp.meta.get("N", 50)
     method = get_method(args.method, N=N)
-    sol = solve(ocp, method, x0=x0, options=parse_options(args.solver_option),
-                verbose=args.verbose)
+    sol = solve(ocp, method, x0=x0, options=parse_options(args.solver_option), verbose=args.verbose)
     print(f"problem     {args.problem}: {ocp.meta.get('description', '')}")
     print(sol.summary())
     if sol.success:
         res = resimulate(sol)
-        print(f"re-simulated final-state error {res.final_error:.2e}, "
-              f"path violation between nodes {res.path_violation:.2e}")
+        print(
+            f"re-simulated final-state error {res.final_error:.2e}, "
+            f"path violation between nodes {res.path_violation:.2e}"
+        )
     if args.plot:
         sol.plot(args.plot)
         print(f"plot        {args.plot}")
@@ -112,12 +124,16 @@ def listing() -> dict[str, dict[str, str]]:
         methods[name] = f"{first_line(cls)} Options: {', '.join(opts)}."
     return {
         "problems (nmpc solve PROBLEM, nmpc bench --problems)": {
-            name: get_problem(name).meta.get("description", "") for name in sorted(PROBLEMS)},
+            name: get_problem(name).meta.get("description", "") for name in sorted(PROBLEMS)
+        },
         "MuJoCo scenarios (nmpc sim VEHICLE --scenario NAME)": {
-            f"{v} {n}": first_line(fn) for v in sorted(SCENARIOS)
-            for n, fn in sorted(SCENARIOS[v].items())},
+            f"{v} {n}": first_line(fn)
+            for v in sorted(SCENARIOS)
+            for n, fn in sorted(SCENARIOS[v].items())
+        },
         "closed-loop benchmark scenarios (nmpc bench --scenarios)": {
-            name: describe_scenario(name) for name in scenario_names()},
+            name: describe_scenario(name) for name in scenario_names()
+        },
         "transcriptions (--method NAME[:key=value,...])": methods,
         "exact methods (nmpc solve --method NAME[:key=value,...])": dict(EXACT_METHODS),
     }

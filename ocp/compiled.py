@@ -79,9 +79,11 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
             "depend on the free final time); write the reference as an expression of ocp.t"
         )
     u_lb, u_ub = OCP._stack(ocp.controls, "lb"), OCP._stack(ocp.controls, "ub")
-    u_guess = np.concatenate(
-        [v.guess if v.guess is not None else np.zeros(v.size) for v in ocp.controls]
-    ) if ocp.controls else np.zeros(0)
+    u_guess = (
+        np.concatenate([v.guess if v.guess is not None else np.zeros(v.size) for v in ocp.controls])
+        if ocp.controls
+        else np.zeros(0)
+    )
     x_guess = None
     if any(v.guess is not None for v in ocp.states):
         x_guess = _state_guess(ocp.states)

@@ -259,8 +259,10 @@ class HJBSolution:
                 ax.set_xlabel("x[0]")
                 ax.set_ylabel("x[1]")
             ax.set_title(name + (f" at x[2] = {pts[0, 2]:.3g}" if n == 3 else ""), fontsize=9)
-        fig.suptitle(title or f"HJB on {'x'.join(str(g.size) for g in self.grid)} nodes, "
-                     f"dt {self.dt:g} s", fontsize=9)
+        fig.suptitle(
+            title or f"HJB on {'x'.join(str(g.size) for g in self.grid)} nodes, dt {self.dt:g} s",
+            fontsize=9,
+        )
         if path is not None:
             fig.savefig(path, dpi=110)
             plt.close(fig)
@@ -430,8 +432,10 @@ def solve_ocp(
     p = pr.parameter_vector()
     if box is None:
         span = 3 * max(1.0, float(np.max(np.abs(pr.x0)))) if pr.x0 is not None else 3.0
-        box = [(lo if np.isfinite(lo) else -span, hi if np.isfinite(hi) else span)
-               for lo, hi in zip(pr.x_lb, pr.x_ub, strict=True)]
+        box = [
+            (lo if np.isfinite(lo) else -span, hi if np.isfinite(hi) else span)
+            for lo, hi in zip(pr.x_lb, pr.x_ub, strict=True)
+        ]
     grid = [np.linspace(lo, hi, nodes) for lo, hi in box]
     U = control_box(pr.u_lb, pr.u_ub, controls)
     x, u = ca.SX.sym("x", pr.nx), ca.SX.sym("u", pr.nu)
@@ -440,18 +444,22 @@ def solve_ocp(
     if pr.free_final_time:
         T = ca.SX.sym("T")
         E = pr.E(x, p, T, r)
-        if pr.x_final is None or not ca.is_equal(ca.simplify(E - T), ca.SX(0)) or not (
-            pr.L(x, u, p, 0.0, r).is_zero()
+        if (
+            pr.x_final is None
+            or not ca.is_equal(ca.simplify(E - T), ca.SX(0))
+            or not (pr.L(x, u, p, 0.0, r).is_zero())
         ):
             raise ValueError("HJB handles free final time only as minimum time to a fixed state")
         xf = pr.x_final
-        return solve_min_time(f, grid, U, dt=dt,
-                              target=lambda xs: np.all(np.abs(xs - xf) <= target_radius, axis=-1))
+        return solve_min_time(
+            f, grid, U, dt=dt, target=lambda xs: np.all(np.abs(xs - xf) <= target_radius, axis=-1)
+        )
     L = ca.Function("L", [x, u], [pr.L(x, u, p, 0.0, r) + pr.l(x, u, p, 0.0, r) / dt])
     E = ca.Function("E", [x], [pr.E(x, p, float(pr.time), r)])
     if pr.e.numel_out(0):
         raise ValueError(
             "HJB with a fixed horizon handles a terminal cost, not endpoint constraints"
         )
-    return solve_finite_horizon(f, grid, U, horizon=float(pr.time), dt=dt, running_cost=L,
-                                terminal_cost=E)
+    return solve_finite_horizon(
+        f, grid, U, horizon=float(pr.time), dt=dt, running_cost=L, terminal_cost=E
+    )

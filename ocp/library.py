@@ -38,23 +38,33 @@ def get_problem(name: str, **kwargs) -> OCP:
 def cartpole_swingup(T: float = 2.0, u_max: float = 20.0, track: float | None = None) -> OCP:
     """P1: minimum-effort swing-up, J = int u^2, from hanging to upright at rest in T."""
     ocp = OCP("cartpole_swingup")
-    x = ocp.state("x", 4, lb=[-track if track else -np.inf, -np.inf, -np.inf, -np.inf],
-                  ub=[track if track else np.inf, np.inf, np.inf, np.inf],
-                  labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"])
+    x = ocp.state(
+        "x",
+        4,
+        lb=[-track if track else -np.inf, -np.inf, -np.inf, -np.inf],
+        ub=[track if track else np.inf, np.inf, np.inf, np.inf],
+        labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"],
+    )
     u = ocp.control("u", 1, lb=-u_max, ub=u_max, scale=u_max, labels=["F [N]"])
     ocp.dynamics(models.cartpole(x, u))
     ocp.running_cost(u**2)
     ocp.initial_state([0, 0, 0, 0])
     ocp.final_state([0, np.pi, 0, 0])
     ocp.horizon(T)
-    ocp.meta.update(description="cart-pole swing-up (benchmarks/PROBLEMS.md P1)", N=50,
-                    reference_cost={"multiple_shooting": 53.6638, "collocation": 53.6628})
+    ocp.meta.update(
+        description="cart-pole swing-up (benchmarks/PROBLEMS.md P1)",
+        N=50,
+        reference_cost={"multiple_shooting": 53.6638, "collocation": 53.6628},
+    )
     return ocp
 
 
 @problem("cartpole_mpc")
 def cartpole_mpc(
-    N: int = 40, dt: float = 0.05, u_max: float = 20.0, track: float = 1.0,
+    N: int = 40,
+    dt: float = 0.05,
+    u_max: float = 20.0,
+    track: float = 1.0,
     soft_track: bool = True,
 ) -> OCP:
     """Cart-pole swing-up and balance by MPC: |u| <= u_max, |p| <= track, x0 a parameter.
@@ -70,8 +80,12 @@ def cartpole_mpc(
     """
     ocp = OCP("cartpole_mpc")
     T = N * dt
-    x = ocp.state("x", 4, guess=lambda t: [0.0, np.pi * min(t / T, 1.0), 0.0, 0.0],
-                  labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"])
+    x = ocp.state(
+        "x",
+        4,
+        guess=lambda t: [0.0, np.pi * min(t / T, 1.0), 0.0, 0.0],
+        labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"],
+    )
     u = ocp.control("u", 1, lb=-u_max, ub=u_max, scale=u_max, guess=1.0, labels=["F [N]"])
     ocp.dynamics(models.cartpole(x, u))
     p, th, pd, thd = x[0], x[1], x[2], x[3]
@@ -80,8 +94,14 @@ def cartpole_mpc(
     ocp.path_constraint(p, lb=-track, ub=track, soft=soft_track, weight=1e4, name="track")
     ocp.initial_state()
     ocp.horizon(T)
-    ocp.meta.update(description="cart-pole swing-up by MPC with force and track limits",
-                    N=N, dt=dt, x0=np.zeros(4), track=track, u_max=u_max)
+    ocp.meta.update(
+        description="cart-pole swing-up by MPC with force and track limits",
+        N=N,
+        dt=dt,
+        x0=np.zeros(4),
+        track=track,
+        u_max=u_max,
+    )
     return ocp
 
 
@@ -114,8 +134,11 @@ def bryson_denham(limit: float = 1 / 9) -> OCP:
     ocp.initial_state([0.0, 1.0])
     ocp.final_state([0.0, -1.0])
     ocp.horizon(1.0)
-    ocp.meta.update(description="Bryson-Denham: double integrator under a state constraint",
-                    N=20, J_opt=4 / (9 * limit))
+    ocp.meta.update(
+        description="Bryson-Denham: double integrator under a state constraint",
+        N=20,
+        J_opt=4 / (9 * limit),
+    )
     return ocp
 
 
@@ -134,8 +157,17 @@ def linear_quadratic(T: float = 3.0) -> OCP:
     ocp.terminal_cost(ca.bilin(ca.DM(Qf), x, x))
     ocp.initial_state(x0)
     ocp.horizon(T)
-    ocp.meta.update(description="linear-quadratic regulator on a finite horizon", N=50,
-                    A=A, B=B, Q=Q, R=R, Qf=Qf, x0=x0, T=T)
+    ocp.meta.update(
+        description="linear-quadratic regulator on a finite horizon",
+        N=50,
+        A=A,
+        B=B,
+        Q=Q,
+        R=R,
+        Qf=Qf,
+        x0=x0,
+        T=T,
+    )
     return ocp
 
 
@@ -163,8 +195,9 @@ def circle_reference(R: float = 2.0, V: float = 1.5, L: float = 0.33):
 
     def xr(t):
         t = np.asarray(t, float)
-        return np.stack([R * np.cos(w * t), R * np.sin(w * t), w * t + np.pi / 2,
-                         np.full_like(t, V)], axis=-1)
+        return np.stack(
+            [R * np.cos(w * t), R * np.sin(w * t), w * t + np.pi / 2, np.full_like(t, V)], axis=-1
+        )
 
     return xr, np.array([0.0, np.arctan(L / R)])
 
@@ -181,8 +214,13 @@ def car_path_following(T: float = 4.0, R: float = 2.0, V: float = 1.5, L: float 
 
 @problem("car_circle")
 def car_circle(
-    N: int | None = 20, dt: float = 0.05, R: float = 2.0, V: float = 1.5, L: float = 0.33,
-    horizon: float | None = None, parametric_x0: bool = True,
+    N: int | None = 20,
+    dt: float = 0.05,
+    R: float = 2.0,
+    V: float = 1.5,
+    L: float = 0.33,
+    horizon: float | None = None,
+    parametric_x0: bool = True,
 ) -> OCP:
     """P3 per-step OCP: sum_k l(x_k, u_k, xr(t_k)) + (x_N - xr)' P (x_N - xr), with
     l = (x - xr)' Q (x - xr) + (u - ur)' R (u - ur), Q = diag(10, 10, 1, 1), R = diag(0.1, 1),
@@ -190,8 +228,9 @@ def car_circle(
     xr_fn, ur = circle_reference(R, V, L)
     ocp = OCP("car_circle")
     x = ocp.state("x", 4, guess=xr_fn, labels=["px [m]", "py [m]", "psi [rad]", "v [m/s]"])
-    u = ocp.control("u", 2, lb=[-3.0, -0.5], ub=[3.0, 0.5], guess=ur,
-                    labels=["a [m/s^2]", "delta [rad]"])
+    u = ocp.control(
+        "u", 2, lb=[-3.0, -0.5], ub=[3.0, 0.5], guess=ur, labels=["a [m/s^2]", "delta [rad]"]
+    )
     xr = ocp.reference("xr", xr_fn)
     ocp.dynamics(models.bicycle(x, u, L=L))
     Q, Ru = ca.DM(np.diag([10.0, 10.0, 1.0, 1.0])), ca.DM(np.diag([0.1, 1.0]))
@@ -200,9 +239,16 @@ def car_circle(
     if parametric_x0:
         ocp.initial_state()
     ocp.horizon(horizon if horizon is not None else N * dt)
-    ocp.meta.update(description="kinematic car circle tracking (benchmarks/PROBLEMS.md P3)",
-                    N=N, dt=dt, xr=xr_fn, ur=ur, Q=np.diag([10.0, 10, 1, 1]),
-                    R=np.diag([0.1, 1.0]), x0=np.zeros(4))
+    ocp.meta.update(
+        description="kinematic car circle tracking (benchmarks/PROBLEMS.md P3)",
+        N=N,
+        dt=dt,
+        xr=xr_fn,
+        ur=ur,
+        Q=np.diag([10.0, 10, 1, 1]),
+        R=np.diag([0.1, 1.0]),
+        x0=np.zeros(4),
+    )
     return ocp
 
 
@@ -224,7 +270,14 @@ def quadrotor_hover(N: int = 20, dt: float = 0.05, target=(1.0, 1.0, 1.0)) -> OC
     ocp.terminal_cost(ca.bilin(Q, x - xref, x - xref))
     ocp.initial_state()
     ocp.horizon(N * dt)
-    ocp.meta.update(description="quadrotor hover NMPC (benchmarks/PROBLEMS.md P2)", N=N, dt=dt,
-                    xref=xref, uref=np.full(4, uref), Q=Qd, R=1000.0 * np.eye(4),
-                    x0=np.zeros(12))
+    ocp.meta.update(
+        description="quadrotor hover NMPC (benchmarks/PROBLEMS.md P2)",
+        N=N,
+        dt=dt,
+        xref=xref,
+        uref=np.full(4, uref),
+        Q=Qd,
+        R=1000.0 * np.eye(4),
+        x0=np.zeros(12),
+    )
     return ocp

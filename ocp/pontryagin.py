@@ -65,16 +65,22 @@ def _minimiser(pr: CompiledOCP, u: ca.SX, Hu: ca.SX, newton_steps: int) -> tuple
         if unbounded.size:
             return "unsupported", (
                 "H is affine in u, so the minimiser is bang-bang and needs finite bounds on "
-                f"every control; control {pr.control_names[unbounded[0]]} is unbounded")
+                f"every control; control {pr.control_names[unbounded[0]]} is unbounded"
+            )
         return "bang_bang", ca.if_else(Hu > 0, lb, ub)
     if any(affine):
-        return "unsupported", ("H is affine in some controls and not in others: mixed "
-                               "bang-bang and smooth controls are not supported")
+        return "unsupported", (
+            "H is affine in some controls and not in others: mixed "
+            "bang-bang and smooth controls are not supported"
+        )
     bounded = np.isfinite(pr.u_lb) | np.isfinite(pr.u_ub)
-    if bounded.any() and any(not Huu[i, j].is_zero() for i in range(pr.nu)
-                             for j in range(pr.nu) if i != j):
-        return "unsupported", ("bounded controls with a non-separable H (H_uu not diagonal): "
-                               "clipping the unconstrained minimiser would not minimise H")
+    if bounded.any() and any(
+        not Huu[i, j].is_zero() for i in range(pr.nu) for j in range(pr.nu) if i != j
+    ):
+        return "unsupported", (
+            "bounded controls with a non-separable H (H_uu not diagonal): "
+            "clipping the unconstrained minimiser would not minimise H"
+        )
     if not ca.depends_on(Huu, u):
         zero = ca.DM.zeros(pr.nu)
         v = -ca.solve(ca.substitute(Huu, u, zero), ca.substitute(Hu, u, zero))
@@ -103,8 +109,9 @@ def hamiltonian(prob: OCP | CompiledOCP, newton_steps: int = 8) -> Hamiltonian:
         H=ca.Function("H", full, [H], names, ["H"]),
         lam_dot=ca.Function("lam_dot", full, [-ca.gradient(H, x)], names, ["lam_dot"]),
         sigma=ca.Function("sigma", full, [Hu], names, ["sigma"]),
-        u_star=None if kind == "unsupported" else ca.Function(
-            "u_star", [x, lam, p, t, r], [u_opt], ["x", "lam", "p", "t", "r"], ["u"]),
+        u_star=None
+        if kind == "unsupported"
+        else ca.Function("u_star", [x, lam, p, t, r], [u_opt], ["x", "lam", "p", "t", "r"], ["u"]),
         autonomous=pr.nr == 0 and not ca.depends_on(H, t),
         reason=u_opt if kind == "unsupported" else "",
     )
@@ -168,8 +175,9 @@ class IndirectSolution:
         ax.set_ylabel("control, switching")
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=7)
-        fig.suptitle(title or f"Pontryagin: J = {self.objective:.6g}, T = {self.T:.6g} s",
-                     fontsize=9)
+        fig.suptitle(
+            title or f"Pontryagin: J = {self.objective:.6g}, T = {self.T:.6g} s", fontsize=9
+        )
         if path is not None:
             fig.savefig(path, dpi=110)
             plt.close(fig)
@@ -213,11 +221,22 @@ class _Flow:
     ``H_end(z, p, t, c)`` is the (possibly smoothed) Hamiltonian under the same law.
     """
 
-    def __init__(self, pr: CompiledOCP, ham: Hamiltonian, law: Callable[..., ca.SX], nc: int,
-                 steps: int, extra_H: Callable[..., ca.SX] | None = None) -> None:
+    def __init__(
+        self,
+        pr: CompiledOCP,
+        ham: Hamiltonian,
+        law: Callable[..., ca.SX],
+        nc: int,
+        steps: int,
+        extra_H: Callable[..., ca.SX] | None = None,
+    ) -> None:
         nx = pr.nx
-        z, p, t, c = ca.SX.sym("z", 2 * nx), ca.SX.sym("p", pr.np_), ca.SX.sym("t"), \
-            ca.SX.sym("c", nc)
+        z, p, t, c = (
+            ca.SX.sym("z", 2 * nx),
+            ca.SX.sym("p", pr.np_),
+            ca.SX.sym("t"),
+            ca.SX.sym("c", nc),
+        )
         x, lam, r = z[:nx], z[nx:], ca.DM.zeros(0, 1)
         u = law(x, lam, p, t, c)
         dz = ca.vertcat(pr.f(x, u, p, t, r), ham.lam_dot(x, u, lam, p, t, r))
@@ -261,17 +280,24 @@ class _Boundary:
         self.E = ca.Function("E", [x, p, T], [E])
 
 
-def _root_solver(V: ca.MX, G: ca.MX, v0: np.ndarray, lbv, ubv, lbg, ubg, tol: float,
-                 P: ca.MX | None = None) -> tuple[ca.Function, dict]:
+def _root_solver(
+    V: ca.MX, G: ca.MX, v0: np.ndarray, lbv, ubv, lbg, ubg, tol: float, P: ca.MX | None = None
+) -> tuple[ca.Function, dict]:
     """Ipopt on G(V) = 0 (square, bounds on V) with a zero objective, and its arguments."""
     prob = {"x": V, "f": ca.MX(0), "g": G}
     if P is not None:
         prob["p"] = P
-    opts = {"print_time": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "tol": tol, "constr_viol_tol": tol,
-                      "max_iter": 500}}
-    return ca.nlpsol("pmp", "ipopt", prob, opts), dict(x0=v0, lbx=lbv, ubx=ubv, lbg=lbg,
-                                                        ubg=ubg)
+    opts = {
+        "print_time": False,
+        "ipopt": {
+            "print_level": 0,
+            "sb": "yes",
+            "tol": tol,
+            "constr_viol_tol": tol,
+            "max_iter": 500,
+        },
+    }
+    return ca.nlpsol("pmp", "ipopt", prob, opts), dict(x0=v0, lbx=lbv, ubx=ubv, lbg=lbg, ubg=ubg)
 
 
 def _smoothed_law(pr: CompiledOCP, ham: Hamiltonian):
@@ -350,8 +376,9 @@ def solve_indirect(
     bnd = _Boundary(pr)
     start = _Start(pr, x_init, bnd.ne, guess)
     if ham.kind != "bang_bang":
-        flow = _Flow(pr, ham, lambda x, lam, p_, t, c: ham.u_star(x, lam, p_, t, ca.DM.zeros(0, 1)),
-                     0, steps)
+        flow = _Flow(
+            pr, ham, lambda x, lam, p_, t, c: ham.u_star(x, lam, p_, t, ca.DM.zeros(0, 1)), 0, steps
+        )
         return _smooth_shooting(pr, flow, bnd, start, p, segments, [], tol)
     if eps is None:
         eps = (1.0, 0.3, 0.1, 0.03, 0.01) if guess is None else (0.01,)
@@ -366,8 +393,7 @@ class _Start:
     with ``T`` and ``nu``, from a guess or (none) a line from x0 to the final state, lam = 0.
     """
 
-    def __init__(self, pr: CompiledOCP, x_init: np.ndarray, ne: int, guess: object | None
-                 ) -> None:
+    def __init__(self, pr: CompiledOCP, x_init: np.ndarray, ne: int, guess: object | None) -> None:
         fixed = None if isinstance(pr.time, FreeTime) else float(pr.time)
         if guess is None:
             xf = x_init if pr.x_final is None else pr.x_final
@@ -377,8 +403,11 @@ class _Start:
             self.T = fixed if fixed is not None else pr.time.guess
             self.nu = np.zeros(ne)
             return
-        lam, nu = (guess.lam, guess.nu) if isinstance(guess, IndirectSolution) \
+        lam, nu = (
+            (guess.lam, guess.nu)
+            if isinstance(guess, IndirectSolution)
             else costate_estimate(guess)
+        )
         t = np.asarray(guess.t, float)
         self._tau = (t - t[0]) / (t[-1] - t[0])
         self._x, self._lam = np.asarray(guess.x), np.asarray(lam)
@@ -391,8 +420,9 @@ class _Start:
         return np.array([np.interp(tau, self._tau, col) for col in z.T])
 
 
-def _smooth_shooting(pr, flow: _Flow, bnd: _Boundary, start: _Start, p, M: int,
-                     eps: list[float], tol: float) -> IndirectSolution:
+def _smooth_shooting(
+    pr, flow: _Flow, bnd: _Boundary, start: _Start, p, M: int, eps: list[float], tol: float
+) -> IndirectSolution:
     """Multiple shooting on lam(t0) for a smooth control law (``eps`` its continuation)."""
     nx, ne = pr.nx, bnd.ne
     x_init = start.at(0.0)[:nx]
@@ -402,8 +432,8 @@ def _smooth_shooting(pr, flow: _Flow, bnd: _Boundary, start: _Start, p, M: int,
     c = ca.MX.sym("c", 1 if eps else 0)
     T = V[-1] if free else float(pr.time)
     Z = [ca.vertcat(ca.DM(x_init), V[:nx])]
-    Z += [V[nx + 2 * nx * k: nx + 2 * nx * (k + 1)] for k in range(M - 1)]
-    nu = V[nx + 2 * nx * (M - 1): nx + 2 * nx * (M - 1) + ne]
+    Z += [V[nx + 2 * nx * k : nx + 2 * nx * (k + 1)] for k in range(M - 1)]
+    nu = V[nx + 2 * nx * (M - 1) : nx + 2 * nx * (M - 1) + ne]
     G = []
     for k in range(M):
         z_end = flow.phi(Z[k], pr.t0 + T * k / M, T / M, p, c)[0]
@@ -414,8 +444,12 @@ def _smooth_shooting(pr, flow: _Flow, bnd: _Boundary, start: _Start, p, M: int,
     if free:
         G.append(flow.H_end(z_end, p, pr.t0 + T, c) + bnd.time_condition(x_T, nu, p, T))
     G = ca.vertcat(*G)
-    v0 = np.concatenate([start.at(0.0)[nx:]] + [start.at(k / M) for k in range(1, M)]
-                        + [start.nu] + ([[start.T]] if free else []))
+    v0 = np.concatenate(
+        [start.at(0.0)[nx:]]
+        + [start.at(k / M) for k in range(1, M)]
+        + [start.nu]
+        + ([[start.T]] if free else [])
+    )
     lbv, ubv = np.full(nv, -np.inf), np.full(nv, np.inf)
     if free:
         lbv[-1], ubv[-1] = pr.time.lb, pr.time.ub
@@ -426,21 +460,33 @@ def _smooth_shooting(pr, flow: _Flow, bnd: _Boundary, start: _Start, p, M: int,
     v = np.array(out["x"]).ravel()
     g = np.array(out["g"]).ravel()
     T_num = float(v[-1]) if free else float(pr.time)
-    z0s = [np.r_[x_init, v[:nx]]] + [v[nx + 2 * nx * k: nx + 2 * nx * (k + 1)]
-                                     for k in range(M - 1)]
+    z0s = [np.r_[x_init, v[:nx]]] + [
+        v[nx + 2 * nx * k : nx + 2 * nx * (k + 1)] for k in range(M - 1)
+    ]
     c_num = np.array(eps[-1:], float)
     arcs = [(z0s[k], pr.t0 + T_num * k / M, T_num / M, c_num) for k in range(M)]
-    nu_num = v[nx + 2 * nx * (M - 1): nx + 2 * nx * (M - 1) + ne]
+    nu_num = v[nx + 2 * nx * (M - 1) : nx + 2 * nx * (M - 1) + ne]
     residual = float(np.max(np.abs(g))) if g.size else 0.0
     method = f"indirect multiple shooting ({M} segments x {flow.steps} RK4 steps)"
     if eps:
         method += f", log-barrier smoothing eps = {eps[-1]:g}"
-    return _assemble(pr, flow, bnd, p, arcs, nu_num, T_num, solver.stats(), residual, method,
-                     tol)
+    return _assemble(pr, flow, bnd, p, arcs, nu_num, T_num, solver.stats(), residual, method, tol)
 
 
-def _assemble(pr, flow: _Flow, bnd: _Boundary, p, arcs, nu, T, stats,
-              residual: float, method: str, tol: float, switches=None) -> IndirectSolution:
+def _assemble(
+    pr,
+    flow: _Flow,
+    bnd: _Boundary,
+    p,
+    arcs,
+    nu,
+    T,
+    stats,
+    residual: float,
+    method: str,
+    tol: float,
+    switches=None,
+) -> IndirectSolution:
     """Integrate the arcs at the solution and collect trajectories, cost and status."""
     nx = pr.nx
     ts, zs, us, Hs, sig, J = [], [], [], [], [], 0.0
@@ -461,9 +507,18 @@ def _assemble(pr, flow: _Flow, bnd: _Boundary, p, arcs, nu, T, stats,
     z = np.array(zs)
     success = bool(stats.get("success", False)) and residual <= max(1e3 * tol, 1e-8)
     return IndirectSolution(
-        t=np.array(ts), x=z[:, :nx], u=np.array(us), lam=z[:, nx:], H=np.array(Hs),
-        objective=J, T=T, success=success, status=str(stats.get("return_status", "")),
-        method=method, residual=residual, nu=np.asarray(nu, float),
+        t=np.array(ts),
+        x=z[:, :nx],
+        u=np.array(us),
+        lam=z[:, nx:],
+        H=np.array(Hs),
+        objective=J,
+        T=T,
+        success=success,
+        status=str(stats.get("return_status", "")),
+        method=method,
+        residual=residual,
+        nu=np.asarray(nu, float),
         switch_times=np.zeros(0) if switches is None else np.asarray(switches, float),
         sigma=np.array(sig),
     )
@@ -471,8 +526,12 @@ def _assemble(pr, flow: _Flow, bnd: _Boundary, p, arcs, nu, T, stats,
 
 def _arc_structure(pr: CompiledOCP, ham: Hamiltonian, sol: IndirectSolution, p):
     """Arc controls and switch times from the sign changes of sigma along ``sol``."""
-    sig = np.array([np.array(ham.sigma(x, u, lam, p, t, ca.DM.zeros(0, 1))).ravel()
-                    for t, x, u, lam in zip(sol.t, sol.x, sol.u, sol.lam, strict=True)])
+    sig = np.array(
+        [
+            np.array(ham.sigma(x, u, lam, p, t, ca.DM.zeros(0, 1))).ravel()
+            for t, x, u, lam in zip(sol.t, sol.x, sol.u, sol.lam, strict=True)
+        ]
+    )
     bang = np.where(sig > 0, pr.u_lb, pr.u_ub)
     controls, switches, comps = [bang[0]], [], []
     for k in range(1, len(sol.t)):
@@ -488,8 +547,16 @@ def _arc_structure(pr: CompiledOCP, ham: Hamiltonian, sol: IndirectSolution, p):
     return controls, np.array(switches), comps
 
 
-def _switching_shooting(pr, ham: Hamiltonian, bnd: _Boundary, x_init, p,
-                        smooth: IndirectSolution, steps: int, tol: float) -> IndirectSolution:
+def _switching_shooting(
+    pr,
+    ham: Hamiltonian,
+    bnd: _Boundary,
+    x_init,
+    p,
+    smooth: IndirectSolution,
+    steps: int,
+    tol: float,
+) -> IndirectSolution:
     """Switching-time shooting for a bang-bang control, started from a smoothed solution."""
     nx, ne = pr.nx, bnd.ne
     controls, switches, comps = _arc_structure(pr, ham, smooth, p)
@@ -499,10 +566,11 @@ def _switching_shooting(pr, ham: Hamiltonian, bnd: _Boundary, x_init, p,
     nv = nx + 2 * nx * S + (S + 1) + ne
     V = ca.MX.sym("V", nv)
     lam0 = V[:nx]
-    Zs = [ca.vertcat(ca.DM(x_init), lam0)] + [V[nx + 2 * nx * j: nx + 2 * nx * (j + 1)]
-                                               for j in range(S)]
-    d = V[nx + 2 * nx * S: nx + 2 * nx * S + S + 1]
-    nu = V[nx + 2 * nx * S + S + 1:]
+    Zs = [ca.vertcat(ca.DM(x_init), lam0)] + [
+        V[nx + 2 * nx * j : nx + 2 * nx * (j + 1)] for j in range(S)
+    ]
+    d = V[nx + 2 * nx * S : nx + 2 * nx * S + S + 1]
+    nu = V[nx + 2 * nx * S + S + 1 :]
     T = ca.sum1(d)
     G, t_start = [], pr.t0
     for j in range(S + 1):
@@ -515,15 +583,20 @@ def _switching_shooting(pr, ham: Hamiltonian, bnd: _Boundary, x_init, p,
     x_T, lam_T = z_end[:nx], z_end[nx:]
     G += [bnd.e(x_T, p, T), bnd.transversality(x_T, lam_T, nu, p, T)]
     if free:
-        G += [flow.H_end(z_end, p, pr.t0 + T, ca.DM(controls[-1]))
-              + bnd.time_condition(x_T, nu, p, T), T]
+        G += [
+            flow.H_end(z_end, p, pr.t0 + T, ca.DM(controls[-1]))
+            + bnd.time_condition(x_T, nu, p, T),
+            T,
+        ]
         lbg, ubg = np.r_[np.zeros(nv), pr.time.lb], np.r_[np.zeros(nv), pr.time.ub]
     else:
         G.append(T - float(pr.time))
         lbg = ubg = np.zeros(nv)
     bounds = np.r_[pr.t0, switches, pr.t0 + smooth.T]
-    zsw = [np.r_[[np.interp(s, smooth.t, col) for col in np.hstack([smooth.x, smooth.lam]).T]]
-           for s in switches]
+    zsw = [
+        np.r_[[np.interp(s, smooth.t, col) for col in np.hstack([smooth.x, smooth.lam]).T]]
+        for s in switches
+    ]
     v0 = np.concatenate([smooth.lam[0], *zsw, np.diff(bounds), smooth.nu])
     lbv = np.r_[np.full(nx + 2 * nx * S, -np.inf), np.zeros(S + 1), np.full(ne, -np.inf)]
     ubv = np.full(nv, np.inf)
@@ -531,14 +604,28 @@ def _switching_shooting(pr, ham: Hamiltonian, bnd: _Boundary, x_init, p,
     out = solver(**args)
     v = np.array(out["x"]).ravel()
     residual = float(np.max(np.abs(np.array(out["g"]).ravel()[:nv])))
-    dn = v[nx + 2 * nx * S: nx + 2 * nx * S + S + 1]
-    z0s = [np.r_[x_init, v[:nx]]] + [v[nx + 2 * nx * j: nx + 2 * nx * (j + 1)] for j in range(S)]
+    dn = v[nx + 2 * nx * S : nx + 2 * nx * S + S + 1]
+    z0s = [np.r_[x_init, v[:nx]]] + [v[nx + 2 * nx * j : nx + 2 * nx * (j + 1)] for j in range(S)]
     starts = pr.t0 + np.r_[0.0, np.cumsum(dn)[:-1]]
     arcs = [(z0s[j], starts[j], dn[j], controls[j]) for j in range(S + 1)]
-    method = (f"indirect switching-time shooting ({S + 1} arcs x {steps} RK4 steps) from a "
-              f"log-barrier smoothing continuation")
-    sol = _assemble(pr, flow, bnd, p, arcs, v[nx + 2 * nx * S + S + 1:], float(dn.sum()),
-                    solver.stats(), residual, method, tol, switches=starts[1:])
+    method = (
+        f"indirect switching-time shooting ({S + 1} arcs x {steps} RK4 steps) from a "
+        f"log-barrier smoothing continuation"
+    )
+    sol = _assemble(
+        pr,
+        flow,
+        bnd,
+        p,
+        arcs,
+        v[nx + 2 * nx * S + S + 1 :],
+        float(dn.sum()),
+        solver.stats(),
+        residual,
+        method,
+        tol,
+        switches=starts[1:],
+    )
     gap = _minimum_gap(pr, ham, sol, p)
     if gap > 1e-6 * max(1.0, float(np.max(np.abs(sol.H)))):
         sol.success = False
@@ -549,9 +636,10 @@ def _switching_shooting(pr, ham: Hamiltonian, bnd: _Boundary, x_init, p,
 def _minimum_gap(pr: CompiledOCP, ham: Hamiltonian, sol: IndirectSolution, p) -> float:
     """max over the trajectory of H(x, u, lam) - H(x, u*(x, lam), lam)."""
     r = ca.DM.zeros(0, 1)
-    gaps = [float(ham.H(x, u, lam, p, t, r)
-                  - ham.H(x, ham.u_star(x, lam, p, t, r), lam, p, t, r))
-            for t, x, u, lam in zip(sol.t, sol.x, sol.u, sol.lam, strict=True)]
+    gaps = [
+        float(ham.H(x, u, lam, p, t, r) - ham.H(x, ham.u_star(x, lam, p, t, r), lam, p, t, r))
+        for t, x, u, lam in zip(sol.t, sol.x, sol.u, sol.lam, strict=True)
+    ]
     return max(gaps)
 
 
@@ -623,13 +711,18 @@ class PontryaginCheck:
     def summary(self) -> str:
         """One line per condition."""
         what = "H + dE/dT + nu' de/dT" if self.free_time else "H - mean H"
-        H_line = (f"max |{what}| = {self.H_deviation:.3e}" if self.autonomous
-                  else "H constancy not checked (non-autonomous)")
-        return "\n".join([
-            f"minimum condition: max H(u) - min H = {self.u_gap:.3e}",
-            H_line,
-            f"{'passed' if self.passed else 'FAILED'} at tol = {self.tol:g}",
-        ])
+        H_line = (
+            f"max |{what}| = {self.H_deviation:.3e}"
+            if self.autonomous
+            else "H constancy not checked (non-autonomous)"
+        )
+        return "\n".join(
+            [
+                f"minimum condition: max H(u) - min H = {self.u_gap:.3e}",
+                H_line,
+                f"{'passed' if self.passed else 'FAILED'} at tol = {self.tol:g}",
+            ]
+        )
 
 
 def _box_samples(lb: np.ndarray, ub: np.ndarray, samples: int) -> np.ndarray:
@@ -676,8 +769,10 @@ def check_pontryagin(solution, tol: float = 1e-3, samples: int = 101) -> Pontrya
         H_min = np.minimum(H_min, _H_columns(ham, x_mid, u_opt, lam_mid, p, tm, r))
     box = np.all(np.isfinite(pr.u_lb)) and np.all(np.isfinite(pr.u_ub))
     if ham.u_star is None and not box:
-        raise ValueError(f"OCP {pr.name!r}: {ham.reason}, and the control box is not finite "
-                         "to sample the minimum of H")
+        raise ValueError(
+            f"OCP {pr.name!r}: {ham.reason}, and the control box is not finite "
+            "to sample the minimum of H"
+        )
     if box:
         U = _box_samples(pr.u_lb, pr.u_ub, samples)
         C = U.shape[1]
@@ -691,8 +786,15 @@ def check_pontryagin(solution, tol: float = 1e-3, samples: int = 101) -> Pontrya
     else:
         H_ref = float(np.mean(H))
     return PontryaginCheck(
-        t=t, lam=lam, nu=nu, t_mid=t_mid, H=H, u_gap=float(np.max(H - H_min)),
+        t=t,
+        lam=lam,
+        nu=nu,
+        t_mid=t_mid,
+        H=H,
+        u_gap=float(np.max(H - H_min)),
         H_ref=H_ref,
         H_deviation=float(np.max(np.abs(H - H_ref))) if ham.autonomous else float("nan"),
-        autonomous=ham.autonomous, free_time=free, tol=tol,
+        autonomous=ham.autonomous,
+        free_time=free,
+        tol=tol,
     )

@@ -396,4 +396,3 @@ class CompiledOCP:
         if not self.signals:
             return np.zeros((len(times), 0))
         return np.hstack([s(times) for s in self.signals])
-

@@ -23,19 +23,23 @@ TARGET_FPS = 30.0
 
 def _check_paths(args: argparse.Namespace) -> None:
     """Reject output files whose format is unknown before anything runs."""
-    for path, formats, what in ((args.video, VIDEO_FORMATS, "video"),
-                                (args.out, TRACE_FORMATS, "out")):
+    for path, formats, what in (
+        (args.video, VIDEO_FORMATS, "video"),
+        (args.out, TRACE_FORMATS, "out"),
+    ):
         if path is not None and Path(path).suffix.lower() not in formats:
             raise ValueError(f"--{what} must end in one of {formats}, got {path!r}")
 
 
 def _mismatch_text(m: Mismatch) -> str:
     """The ``Mismatch`` options that differ from their defaults."""
-    parts = [f"noise std {m.noise:g}" if m.noise else "",
-             f"delay {m.delay} steps" if m.delay else "",
-             f"wind {tuple(m.wind)} N" if any(m.wind) else "",
-             f"payload {m.payload:g} kg" if m.payload else "",
-             f"friction x{m.friction:g}" if m.friction != 1.0 else ""]
+    parts = [
+        f"noise std {m.noise:g}" if m.noise else "",
+        f"delay {m.delay} steps" if m.delay else "",
+        f"wind {tuple(m.wind)} N" if any(m.wind) else "",
+        f"payload {m.payload:g} kg" if m.payload else "",
+        f"friction x{m.friction:g}" if m.friction != 1.0 else "",
+    ]
     return ", ".join(p for p in parts if p) or "none added"
 
 
@@ -55,33 +59,58 @@ def print_summary(res: Run, method: str, mismatch: Mismatch, estimate: bool) -> 
     u = "mm" if unit == 1e3 else "m"
     rows = [
         ("scenario", f"{scn.vehicle} {scn.name}: {scn.description}"),
-        ("controller", f"{method}, N = {ctrl.method.N}, dt = {dt:g} s ({1 / dt:.0f} Hz), "
-                       f"horizon {ctrl.T:.2f} s, "
-                       + ("offset-free (online disturbance estimate)" if estimate else "plain")),
-        ("plant", f"MuJoCo, physics step {scn.plant.timestep:g} s; mismatch "
-                  f"{_mismatch_text(mismatch)}"),
-        ("run", f"{tr.steps} steps, {tr.t[-1] - tr.t[0]:.2f} s simulated in "
-                f"{res.wall_time:.1f} s (controller built in {res.build_time:.2f} s)"),
-        ("tracking", f"position RMSE {res.rmse() * unit:.3g} {u} over t >= {res.window:g} s "
-                     "(true plant state against the reference)"),
-        ("constraints", f"max violation {s['max_violation']:.3g} (path constraints and bounds "
-                        "at the measured states)"),
-        ("solve time", f"median {s['solve_time_median'] * 1e3:.1f} ms, p95 "
-                       f"{s['solve_time_p95'] * 1e3:.1f} ms, max {s['solve_time_max'] * 1e3:.1f}"
-                       f" ms; iterations median {s['iterations_median']:.0f}"),
+        (
+            "controller",
+            f"{method}, N = {ctrl.method.N}, dt = {dt:g} s ({1 / dt:.0f} Hz), "
+            f"horizon {ctrl.T:.2f} s, "
+            + ("offset-free (online disturbance estimate)" if estimate else "plain"),
+        ),
+        (
+            "plant",
+            f"MuJoCo, physics step {scn.plant.timestep:g} s; mismatch {_mismatch_text(mismatch)}",
+        ),
+        (
+            "run",
+            f"{tr.steps} steps, {tr.t[-1] - tr.t[0]:.2f} s simulated in "
+            f"{res.wall_time:.1f} s (controller built in {res.build_time:.2f} s)",
+        ),
+        (
+            "tracking",
+            f"position RMSE {res.rmse() * unit:.3g} {u} over t >= {res.window:g} s "
+            "(true plant state against the reference)",
+        ),
+        (
+            "constraints",
+            f"max violation {s['max_violation']:.3g} (path constraints and bounds "
+            "at the measured states)",
+        ),
+        (
+            "solve time",
+            f"median {s['solve_time_median'] * 1e3:.1f} ms, p95 "
+            f"{s['solve_time_p95'] * 1e3:.1f} ms, max {s['solve_time_max'] * 1e3:.1f}"
+            f" ms; iterations median {s['iterations_median']:.0f}",
+        ),
         ("failures", f"{s['failed_steps']} failed steps, {s['fallback_steps']} fallback steps"),
-        ("model error", f"nominal model vs MuJoCo over {pe['horizon']:.2g} s of the applied "
-                        f"controls: position median {pe['position_median'] * 1e3:.2f} mm, max "
-                        f"{pe['position_max'] * 1e3:.2f} mm ({pe['windows']} windows)"),
+        (
+            "model error",
+            f"nominal model vs MuJoCo over {pe['horizon']:.2g} s of the applied "
+            f"controls: position median {pe['position_median'] * 1e3:.2f} mm, max "
+            f"{pe['position_max'] * 1e3:.2f} mm ({pe['windows']} windows)",
+        ),
     ]
     if estimate:
         d = res.controller.d
         pd = prediction_error(res, d=d)
-        rows.append(("disturbance", "final estimate d = "
-                     + np.array2string(d, precision=3, suppress_small=True)
-                     + f" on the derivatives of states {scn.disturbed}; model with it: position "
-                       f"median {pd['position_median'] * 1e3:.2f} mm, max "
-                       f"{pd['position_max'] * 1e3:.2f} mm"))
+        rows.append(
+            (
+                "disturbance",
+                "final estimate d = "
+                + np.array2string(d, precision=3, suppress_small=True)
+                + f" on the derivatives of states {scn.disturbed}; model with it: position "
+                f"median {pd['position_median'] * 1e3:.2f} mm, max "
+                f"{pd['position_max'] * 1e3:.2f} mm",
+            )
+        )
     rows += [("outcome", f"{k}: {v:.4g}") for k, v in res.outcome.items()]
     for key, text in rows:
         print(f"{key:12s}{text}")
@@ -96,8 +125,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from .scenarios import DEFAULT_SCENARIO, Mismatch, build
 
     name = args.scenario or DEFAULT_SCENARIO[args.vehicle]
-    mismatch = Mismatch(args.noise, args.delay, tuple(args.wind), args.payload, args.friction,
-                        args.seed)
+    mismatch = Mismatch(
+        args.noise, args.delay, tuple(args.wind), args.payload, args.friction, args.seed
+    )
     scn = build(args.vehicle, name, mismatch)
     dt = args.dt or scn.dt
     steps = round(dt / scn.plant.timestep)
@@ -105,19 +135,29 @@ def cmd_sim(args: argparse.Namespace) -> int:
         raise ValueError(f"--dt {dt} must be a multiple of the physics step {scn.plant.timestep}")
     if args.intervals is not None and args.intervals < 1:
         raise ValueError(
-            f"-N/--intervals must be a positive number of intervals, got {args.intervals}")
+            f"-N/--intervals must be a positive number of intervals, got {args.intervals}"
+        )
     if args.duration is not None and not args.duration >= dt:
         raise ValueError(f"--duration must be at least one control period, got {args.duration}")
     recorder, why = None, ""
     stride = max(1, round(1.0 / (dt * TARGET_FPS)))
     if args.video:
-        recorder, why = try_make_recorder(scn.plant.model, args.video, camera=scn.camera,
-                                          fps=1.0 / (dt * stride))
+        recorder, why = try_make_recorder(
+            scn.plant.model, args.video, camera=scn.camera, fps=1.0 / (dt * stride)
+        )
     try:
-        res = run(scn, args.method, args.intervals, dt, args.duration,
-                  estimate=not args.no_estimate, progress=not args.quiet,
-                  options=parse_options(args.solver_option), verbose=args.verbose,
-                  callback=video_callback(recorder, stride) if recorder else None)
+        res = run(
+            scn,
+            args.method,
+            args.intervals,
+            dt,
+            args.duration,
+            estimate=not args.no_estimate,
+            progress=not args.quiet,
+            options=parse_options(args.solver_option),
+            verbose=args.verbose,
+            callback=video_callback(recorder, stride) if recorder else None,
+        )
     finally:
         if recorder is not None:
             recorder.close()
@@ -126,15 +166,20 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if recorder is None:
             print(f"{'video':12s}not written: {why}")
         else:
-            print(f"{'video':12s}{Path(args.video).resolve()} ({recorder.frames_written} frames, "
-                  f"{recorder.fps:.0f} fps, rendered at {recorder.render_rate:.0f} frames/s)")
+            print(
+                f"{'video':12s}{Path(args.video).resolve()} ({recorder.frames_written} frames, "
+                f"{recorder.fps:.0f} fps, rendered at {recorder.render_rate:.0f} frames/s)"
+            )
     if args.plot:
-        summary_figure(res.trace, args.vehicle, args.plot,
-                       title=f"{args.vehicle} {name}, {args.method}: {scn.description}",
-                       **scn.scenery)
+        summary_figure(
+            res.trace,
+            args.vehicle,
+            args.plot,
+            title=f"{args.vehicle} {name}, {args.method}: {scn.description}",
+            **scn.scenery,
+        )
         print(f"{'plot':12s}{Path(args.plot).resolve()}")
     if args.out:
         res.trace.save(args.out)
         print(f"{'trace':12s}{Path(args.out).resolve()}")
     return 0
-

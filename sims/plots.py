@@ -47,16 +47,30 @@ from nmpc.mpc.trace import Trace
 CAR_STATES = ["px [m]", "py [m]", "psi [rad]", "v [m/s]"]
 CAR_CONTROLS = ["a [m/s^2]", "delta [rad]"]
 DRONE_STATES = [
-    "px [m]", "py [m]", "pz [m]", "vx [m/s]", "vy [m/s]", "vz [m/s]",
-    "phi [rad]", "theta [rad]", "psi [rad]", "p [rad/s]", "q [rad/s]", "r [rad/s]",
+    "px [m]",
+    "py [m]",
+    "pz [m]",
+    "vx [m/s]",
+    "vy [m/s]",
+    "vz [m/s]",
+    "phi [rad]",
+    "theta [rad]",
+    "psi [rad]",
+    "p [rad/s]",
+    "q [rad/s]",
+    "r [rad/s]",
 ]
 DRONE_CONTROLS = ["f1 [N]", "f2 [N]", "f3 [N]", "f4 [N]"]
 
 #: kind -> (state layout, default state names, default control names, position dimension)
 KINDS: dict[str, tuple[str, list[str], list[str], int]] = {
     "car": ("x = [px, py, psi, v]", CAR_STATES, CAR_CONTROLS, 2),
-    "drone": ("x = [px, py, pz, vx, vy, vz, phi, theta, psi, p, q, r]", DRONE_STATES,
-              DRONE_CONTROLS, 3),
+    "drone": (
+        "x = [px, py, pz, vx, vy, vz, phi, theta, psi, p, q, r]",
+        DRONE_STATES,
+        DRONE_CONTROLS,
+        3,
+    ),
 }
 
 _PATH, _REF, _PLAN, _OBST, _GATE = "C0", "0.25", "tab:orange", "0.55", "tab:purple"
@@ -196,8 +210,13 @@ def _gates(gates: Sequence[object] | None) -> list[_Gate]:
         wh = _vector(np.repeat(s, 2) if s.size == 1 else s, 2, f"{what} size")
         if np.any(wh <= 0):
             raise ValueError(f"{what} size must be positive, got {size!r}")
-        out.append(_Gate(_vector(center, 3, f"{what} centre"), n / np.linalg.norm(n),
-                         (float(wh[0]), float(wh[1]))))
+        out.append(
+            _Gate(
+                _vector(center, 3, f"{what} centre"),
+                n / np.linalg.norm(n),
+                (float(wh[0]), float(wh[1])),
+            )
+        )
     return out
 
 
@@ -223,25 +242,48 @@ def _draw_topdown(
         pts = np.asarray(line, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
             raise ValueError(f"track boundary {k} must be an (M >= 2, 2) polyline, got {pts.shape}")
-        ax.plot(pts[:, 0], pts[:, 1], color="0.35", lw=1.6,
-                label="track boundary" if k == 0 else None)
+        ax.plot(
+            pts[:, 0], pts[:, 1], color="0.35", lw=1.6, label="track boundary" if k == 0 else None
+        )
     for k, (c, r) in enumerate(_discs(obstacles)):
-        ax.add_patch(Circle(c, r, facecolor=_OBST, edgecolor="0.3", alpha=0.5, hatch="//",
-                            label="obstacle" if k == 0 else None))
+        ax.add_patch(
+            Circle(
+                c,
+                r,
+                facecolor=_OBST,
+                edgecolor="0.3",
+                alpha=0.5,
+                hatch="//",
+                label="obstacle" if k == 0 else None,
+            )
+        )
     ref = _ref_positions(trace, 2)
     if ref is not None:
         ax.plot(ref[:, 0], ref[:, 1], color=_REF, ls="--", lw=1.2, label="reference")
     for k, i in enumerate(_plan_steps(trace, horizons)):
         plan = trace.plans[i]
-        ax.plot(plan[:, 0], plan[:, 1], color=_PLAN, lw=0.9, alpha=0.85,
-                label="predicted horizons" if k == 0 else None)
+        ax.plot(
+            plan[:, 0],
+            plan[:, 1],
+            color=_PLAN,
+            lw=0.9,
+            alpha=0.85,
+            label="predicted horizons" if k == 0 else None,
+        )
         ax.plot(plan[0, 0], plan[0, 1], ".", color=_PLAN, ms=4)
     x = trace.x
     ax.plot(x[:, 0], x[:, 1], color=_PATH, lw=1.8, label="path")
     failed, _ = failure_masks(trace)
     if failed.any():
-        ax.plot(x[:-1][failed, 0], x[:-1][failed, 1], "x", color="tab:red", ms=7, mew=1.6,
-                label="failed step")
+        ax.plot(
+            x[:-1][failed, 0],
+            x[:-1][failed, 1],
+            "x",
+            color="tab:red",
+            ms=7,
+            mew=1.6,
+            label="failed step",
+        )
     ax.plot(*x[0, :2], "o", color="tab:green", ms=8, mec="k", label="start")
     ax.plot(*x[-1, :2], "s", color="tab:red", ms=7, mec="k", label="end")
     ax.set_aspect("equal", adjustable="datalim")
@@ -303,15 +345,21 @@ def _draw_3d(
     if solids:
         handles.append(Patch(facecolor=_OBST, alpha=0.5, edgecolor="0.45", label="obstacle"))
     for k, f in enumerate(frames):
-        ax.plot(f[:, 0], f[:, 1], f[:, 2], color=_GATE, lw=2.5,
-                label="gate" if k == 0 else None)
+        ax.plot(f[:, 0], f[:, 1], f[:, 2], color=_GATE, lw=2.5, label="gate" if k == 0 else None)
     if ref is not None:
         ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=_REF, ls="--", lw=1.2, label="reference")
     steps = _plan_steps(trace, horizons)
     for k, i in enumerate(steps):
         plan = trace.plans[i, :, :3]
-        ax.plot(plan[:, 0], plan[:, 1], plan[:, 2], color=_PLAN, lw=0.9, alpha=0.85,
-                label="predicted horizons" if k == 0 else None)
+        ax.plot(
+            plan[:, 0],
+            plan[:, 1],
+            plan[:, 2],
+            color=_PLAN,
+            lw=0.9,
+            alpha=0.85,
+            label="predicted horizons" if k == 0 else None,
+        )
     if steps.size:
         extent.append(trace.plans[steps, :, :3].reshape(-1, 3))
     ax.plot(x[:, 0], x[:, 1], x[:, 2], color=_PATH, lw=1.8, label="path")
@@ -320,8 +368,9 @@ def _draw_3d(
     failed, _ = failure_masks(trace)
     if failed.any():
         xf = x[:-1][failed]
-        ax.plot(xf[:, 0], xf[:, 1], xf[:, 2], "x", color="tab:red", ms=7, mew=1.6,
-                label="failed step")
+        ax.plot(
+            xf[:, 0], xf[:, 1], xf[:, 2], "x", color="tab:red", ms=7, mew=1.6, label="failed step"
+        )
     ax.plot(*x[0], "o", color="tab:green", ms=8, mec="k", label="start")
     ax.plot(*x[-1], "s", color="tab:red", ms=7, mec="k", label="end")
     _equalish(ax, np.vstack(extent))
@@ -343,8 +392,13 @@ def _draw_error(ax: Axes, trace: Trace, d: int) -> None:
     else:
         e = np.linalg.norm(trace.x[:, :d] - ref, axis=1)
         rmse = float(np.sqrt(np.mean(e**2)))
-        ax.plot(trace.t, e, color="C3", lw=1.4,
-                label=f"‖p − p_ref‖  (RMSE {rmse:.3g} m, max {e.max():.3g} m)")
+        ax.plot(
+            trace.t,
+            e,
+            color="C3",
+            lw=1.4,
+            label=f"‖p − p_ref‖  (RMSE {rmse:.3g} m, max {e.max():.3g} m)",
+        )
         ax.set_ylabel("position error [m]")
         ax.set_ylim(bottom=0.0)
     ax.legend(loc="best", fontsize=7)

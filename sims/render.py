@@ -249,7 +249,11 @@ class Recorder:
             c, s = np.cos(line.yaw), np.sin(line.yaw)
             mat = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             mujoco.mjv_initGeom(
-                scene.geoms[scene.ngeom], geom_type, size, np.asarray(line.pos), mat.ravel(),
+                scene.geoms[scene.ngeom],
+                geom_type,
+                size,
+                np.asarray(line.pos),
+                mat.ravel(),
                 np.asarray(line.rgba, dtype=np.float32),
             )
             scene.ngeom += 1

@@ -34,8 +34,9 @@ class OffsetFreeMPC(Controller):
     |d|. The estimate is in ``last.extra["d"]``.
     """
 
-    def __init__(self, mpc: MPC, rows: list[int], gain: float = 0.1, limit: float = 1.0,
-                 substeps: int = 4) -> None:
+    def __init__(
+        self, mpc: MPC, rows: list[int], gain: float = 0.1, limit: float = 1.0, substeps: int = 4
+    ) -> None:
         self.mpc = mpc
         self.rows = list(rows)
         self.gain, self.limit = float(gain), float(limit)
@@ -101,14 +102,26 @@ def _parameter_slice(prob, name: str) -> slice:
 
 
 def make_controller(
-    scn: Scenario, method: str = "multiple_shooting", N: int | None = None,
-    dt: float | None = None, estimate: bool = True, max_iter: int = 100,
-    options: dict | None = None, verbose: bool = False,
+    scn: Scenario,
+    method: str = "multiple_shooting",
+    N: int | None = None,
+    dt: float | None = None,
+    estimate: bool = True,
+    max_iter: int = 100,
+    options: dict | None = None,
+    verbose: bool = False,
 ) -> Controller:
     """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, Ipopt ``options``, at
     most ``max_iter`` iterations per step), offset-free unless ``estimate`` is False."""
-    mpc = MPC(scn.ocp, method, N=N or scn.N, dt=dt or scn.dt, options=options,
-              max_iter=max_iter, verbose=verbose)
+    mpc = MPC(
+        scn.ocp,
+        method,
+        N=N or scn.N,
+        dt=dt or scn.dt,
+        options=options,
+        max_iter=max_iter,
+        verbose=verbose,
+    )
     return OffsetFreeMPC(mpc, scn.disturbed, limit=scn.disturbance_limit) if estimate else mpc
 
 
@@ -168,15 +181,23 @@ def run(
             callback(i, scn, ctrl)
 
     start = time.perf_counter()
-    trace = closed_loop(ctrl, plant, duration=duration or scn.duration, dt=dt or scn.dt,
-                        reference=scn.reference, progress=progress, callback=on_step)
+    trace = closed_loop(
+        ctrl,
+        plant,
+        duration=duration or scn.duration,
+        dt=dt or scn.dt,
+        reference=scn.reference,
+        progress=progress,
+        callback=on_step,
+    )
     wall = time.perf_counter() - start
     xs = np.array(true_x)
     return Run(scn, trace, xs, ctrl, build_time, wall, scn.outcome(trace.t, xs))
 
 
-def prediction_error(run: Run, horizon: float = 1.0, stride: int = 5,
-                     d: np.ndarray | None = None) -> dict:
+def prediction_error(
+    run: Run, horizon: float = 1.0, stride: int = 5, d: np.ndarray | None = None
+) -> dict:
     """How far the prediction model drifts from MuJoCo in ``horizon`` seconds.
 
     From every ``stride``-th true state of the run, the model (RK4, 10 substeps per control
@@ -218,8 +239,9 @@ def frame_overlays(scn: Scenario, plan: np.ndarray | None) -> list[Overlay]:
     return lines
 
 
-def video_callback(recorder: Recorder, stride: int = 1
-                   ) -> Callable[[int, Scenario, Controller], None]:
+def video_callback(
+    recorder: Recorder, stride: int = 1
+) -> Callable[[int, Scenario, Controller], None]:
     """A ``run`` callback capturing every ``stride``-th step with the plan and the overlays."""
 
     def capture(i: int, scn: Scenario, ctrl: Controller) -> None:

@@ -172,9 +172,7 @@ def flat_reference(position: Signal, m: float, g: float, yaw: float = 0.0) -> tu
         ang = angles(t)
         rates, _ = _derivatives(angles, t)
         phi = ang[:, 0]
-        body = np.column_stack(
-            [rates[:, 0], rates[:, 1] * np.cos(phi), -rates[:, 1] * np.sin(phi)]
-        )
+        body = np.column_stack([rates[:, 0], rates[:, 1] * np.cos(phi), -rates[:, 1] * np.sin(phi)])
         return np.column_stack([position(t), vel, ang, np.full(len(t), yaw), body])
 
     def thrust(t: np.ndarray) -> np.ndarray:
@@ -206,8 +204,15 @@ def _drone_ocp(
     ocp = OCP(name)
     x = ocp.state("x", 12, scale=[1, 1, 1, 1, 1, 1, 0.5, 0.5, 0.5, 5, 5, 5], labels=DRONE_STATES)
     hover = params["m"] * params["g"] / 4
-    u = ocp.control("f", 4, lb=params["u_min"], ub=params["u_max"], scale=0.05, guess=hover,
-                    labels=DRONE_CONTROLS)
+    u = ocp.control(
+        "f",
+        4,
+        lb=params["u_min"],
+        ub=params["u_max"],
+        scale=0.05,
+        guess=hover,
+        labels=DRONE_CONTROLS,
+    )
     d = ocp.parameter("d", len(_DRONE_DISTURBED), value=np.zeros(len(_DRONE_DISTURBED)))
     xr = ocp.reference("xr", xr_fn)
     ur = ocp.reference("ur", ur_fn)
@@ -227,8 +232,9 @@ def _drone_plant(mismatch: Mismatch) -> QuadrotorPlant:
     return QuadrotorPlant(**mismatch.plant_options())
 
 
-def _reach_outcome(target: np.ndarray, tol: float = 0.05
-                   ) -> Callable[[np.ndarray, np.ndarray], dict]:
+def _reach_outcome(
+    target: np.ndarray, tol: float = 0.05
+) -> Callable[[np.ndarray, np.ndarray], dict]:
     """Checks of a set-point run: when the position settles within ``tol`` of ``target``."""
 
     def outcome(t: np.ndarray, x: np.ndarray) -> dict:
@@ -260,8 +266,19 @@ def drone_hover(mismatch: Mismatch = Mismatch()) -> Scenario:
     offset = 0.5 * np.array([2.0, -2.0, 1.0]) / 3.0
     x0 = np.r_[target + offset, 0.3, -0.2, 0.0, 0.15, -0.1, 0.5, 0.0, 0.0, 0.0]
     return Scenario(
-        "drone", "hover", "hover-and-recover from a 0.5 m offset, tilted and moving start",
-        ocp, plant, x0, 4.0, dt, N, _constant(xr), [0, 1, 2], 2.0, _DRONE_DISTURBED,
+        "drone",
+        "hover",
+        "hover-and-recover from a 0.5 m offset, tilted and moving start",
+        ocp,
+        plant,
+        x0,
+        4.0,
+        dt,
+        N,
+        _constant(xr),
+        [0, 1, 2],
+        2.0,
+        _DRONE_DISTURBED,
         overlays=[Solid("sphere", tuple(target), (0.05,), (0.1, 0.8, 0.3, 0.35))],
         outcome=_reach_outcome(target),
         disturbance_limit=_DRONE_LIMIT,
@@ -284,18 +301,31 @@ def drone_point(mismatch: Mismatch = Mismatch()) -> Scenario:
         return out
 
     return Scenario(
-        "drone", "point", "point to point from hover to hover with rotor thrust limits",
-        ocp, plant, np.r_[start, np.zeros(9)], 4.0, dt, N, _constant(xr), [0, 1, 2], 3.0,
+        "drone",
+        "point",
+        "point to point from hover to hover with rotor thrust limits",
+        ocp,
+        plant,
+        np.r_[start, np.zeros(9)],
+        4.0,
+        dt,
+        N,
+        _constant(xr),
+        [0, 1, 2],
+        3.0,
         _DRONE_DISTURBED,
-        overlays=[Polyline(np.array([start, goal]), _REF_RGBA, 0.004),
-                  Solid("sphere", tuple(goal), (0.05,), (0.1, 0.8, 0.3, 0.35))],
+        overlays=[
+            Polyline(np.array([start, goal]), _REF_RGBA, 0.004),
+            Solid("sphere", tuple(goal), (0.05,), (0.1, 0.8, 0.3, 0.35)),
+        ],
         outcome=outcome,
         disturbance_limit=_DRONE_LIMIT,
     )
 
 
-def lemniscate(A: float = 1.0, period: float = 4.0, height: float = 1.0, ramp: float = 1.5
-               ) -> Signal:
+def lemniscate(
+    A: float = 1.0, period: float = 4.0, height: float = 1.0, ramp: float = 1.5
+) -> Signal:
     """Figure-eight p(s) = (A sin ws, A/2 sin 2ws, height), w = 2 pi / period, flown from rest
     with the time warp s(t) that reaches full speed at t = ``ramp``."""
     w = 2 * np.pi / period
@@ -322,12 +352,26 @@ def drone_figure8(mismatch: Mismatch = Mismatch(), period: float = 4.0) -> Scena
     x0 = xr_fn(np.zeros(1))[0]
     path = position(np.linspace(ramp, ramp + period, _OVERLAY_POINTS))
     return Scenario(
-        "drone", "figure8", f"figure-eight 2 m x 1 m, period {period:g} s, tracked at speed",
-        ocp, plant, x0, ramp + 2 * period, dt, N, xr_fn, [0, 1, 2], ramp, _DRONE_DISTURBED,
+        "drone",
+        "figure8",
+        f"figure-eight 2 m x 1 m, period {period:g} s, tracked at speed",
+        ocp,
+        plant,
+        x0,
+        ramp + 2 * period,
+        dt,
+        N,
+        xr_fn,
+        [0, 1, 2],
+        ramp,
+        _DRONE_DISTURBED,
         overlays=[Polyline(path, _REF_RGBA, 0.004)],
         outcome=lambda t, x: {
-            "max position error after the ramp [m]": float(np.max(np.linalg.norm(
-                x[_window(t, ramp), :3] - position(t[_window(t, ramp)]), axis=1))),
+            "max position error after the ramp [m]": float(
+                np.max(
+                    np.linalg.norm(x[_window(t, ramp), :3] - position(t[_window(t, ramp)]), axis=1)
+                )
+            ),
             "peak speed [m/s]": float(np.max(np.linalg.norm(x[:, 3:6], axis=1))),
         },
         disturbance_limit=_DRONE_LIMIT,
@@ -360,12 +404,24 @@ def drone_obstacle(mismatch: Mismatch = Mismatch()) -> Scenario:
         return out
 
     return Scenario(
-        "drone", "obstacle", "fly past a pillar (soft nonlinear path constraint)",
-        ocp, plant, np.r_[start, np.zeros(9)], 7.0, dt, N, xr_fn, [0, 1, 2], 0.0,
+        "drone",
+        "obstacle",
+        "fly past a pillar (soft nonlinear path constraint)",
+        ocp,
+        plant,
+        np.r_[start, np.zeros(9)],
+        7.0,
+        dt,
+        N,
+        xr_fn,
+        [0, 1, 2],
+        0.0,
         _DRONE_DISTURBED,
         scenery={"obstacles": [{"center": tuple(pillar), "radius": radius, "z": (0.0, 2.0)}]},
-        overlays=[Polyline(np.array([start, goal]), _REF_RGBA, 0.004),
-                  Solid("cylinder", (*pillar, 1.0), (radius, 1.0))],
+        overlays=[
+            Polyline(np.array([start, goal]), _REF_RGBA, 0.004),
+            Solid("cylinder", (*pillar, 1.0), (radius, 1.0)),
+        ],
         outcome=outcome,
         disturbance_limit=_DRONE_LIMIT,
     )
@@ -388,8 +444,9 @@ class CarPath:
     pose: Callable[[np.ndarray], np.ndarray]
     length: float = np.inf
 
-    def polyline(self, s0: float, s1: float, n: int = _OVERLAY_POINTS, offset: float = 0.0
-                 ) -> np.ndarray:
+    def polyline(
+        self, s0: float, s1: float, n: int = _OVERLAY_POINTS, offset: float = 0.0
+    ) -> np.ndarray:
         """(n, 2) points between arc lengths s0 and s1, ``offset`` m to the left of the path."""
         pose = self.pose(np.linspace(s0, s1, n))
         normal = np.column_stack([-np.sin(pose[:, 2]), np.cos(pose[:, 2])])
@@ -401,8 +458,9 @@ def circle_path(R: float) -> CarPath:
 
     def pose(s: np.ndarray) -> np.ndarray:
         a = np.atleast_1d(np.asarray(s, dtype=float)) / R
-        return np.column_stack([R * np.cos(a), R * np.sin(a), a + np.pi / 2,
-                                np.full_like(a, 1 / R)])
+        return np.column_stack(
+            [R * np.cos(a), R * np.sin(a), a + np.pi / 2, np.full_like(a, 1 / R)]
+        )
 
     return CarPath(pose, 2 * np.pi * R)
 
@@ -492,8 +550,14 @@ def _car_ocp(
     tyres in the low-slip regime where the kinematic model holds."""
     ocp = OCP(name)
     x = ocp.state("x", 4, guess=xr_fn, labels=CAR_STATES)
-    u = ocp.control("u", 2, lb=params["u_min"], ub=params["u_max"], guess=ur_fn(np.zeros(1))[0],
-                    labels=CAR_CONTROLS)
+    u = ocp.control(
+        "u",
+        2,
+        lb=params["u_min"],
+        ub=params["u_max"],
+        guess=ur_fn(np.zeros(1))[0],
+        labels=CAR_CONTROLS,
+    )
     d = ocp.parameter("d", len(_CAR_DISTURBED), value=np.zeros(len(_CAR_DISTURBED)))
     xr = ocp.reference("xr", xr_fn)
     ur = ocp.reference("ur", ur_fn)
@@ -502,8 +566,9 @@ def _car_ocp(
     e = x - xr
     ocp.stage_cost(ca.bilin(Q, e, e) + ca.bilin(Ru, u - ur, u - ur))
     ocp.terminal_cost(terminal * ca.bilin(Q, e, e))
-    ocp.path_constraint(x[3] ** 2 * ca.tan(u[1]) / params["L"], lb=-lateral, ub=lateral,
-                        name="lateral acceleration")
+    ocp.path_constraint(
+        x[3] ** 2 * ca.tan(u[1]) / params["L"], lb=-lateral, ub=lateral, name="lateral acceleration"
+    )
     ocp.initial_state()
     ocp.horizon(N * dt)
     return ocp, x
@@ -536,17 +601,27 @@ def car_circle(mismatch: Mismatch = Mismatch(), R: float = 2.0, V: float = 1.5) 
     N, dt, window = 20, 0.05, 4.0
     ocp, _ = _car_ocp("car_circle", p, xr_fn, ur_fn, N, dt)
     return Scenario(
-        "car", "circle", f"circle R = {R:g} m at {V:g} m/s from an offset start at rest",
-        ocp, plant, np.array([R - 0.3, 0.0, np.pi / 2, 0.0]),
-        round((window + path.length / V) / dt) * dt, dt, N, xr_fn, [0, 1], window,
+        "car",
+        "circle",
+        f"circle R = {R:g} m at {V:g} m/s from an offset start at rest",
+        ocp,
+        plant,
+        np.array([R - 0.3, 0.0, np.pi / 2, 0.0]),
+        round((window + path.length / V) / dt) * dt,
+        dt,
+        N,
+        xr_fn,
+        [0, 1],
+        window,
         _CAR_DISTURBED,
         overlays=[Polyline(path.polyline(0, path.length), _REF_RGBA, 0.01)],
         outcome=_tracking_outcome(xr_fn, window),
     )
 
 
-def car_track(mismatch: Mismatch = Mismatch(), V: float = 2.5, half_width: float = 0.25
-              ) -> Scenario:
+def car_track(
+    mismatch: Mismatch = Mismatch(), V: float = 2.5, half_width: float = 0.25
+) -> Scenario:
     """A lap and a tenth of an oval (4 m straights, 1.5 m radius curves, 0.5 m wide) at
     2.5 m/s: soft constraints on the exact distance of both axle centres to the centre line keep
     the tyres on the track."""
@@ -560,16 +635,23 @@ def car_track(mismatch: Mismatch = Mismatch(), V: float = 2.5, half_width: float
     ocp, x = _car_ocp("car_track", p, xr_fn, ur_fn, N, dt)
     limit = half_width - _HALF_WIDTH
     for k, (px, py) in enumerate(body_points(x, (0.0, p["L"]))):
-        ocp.path_constraint(stadium_offset(px, py, a, R), lb=-limit, ub=limit, soft=True,
-                            weight=1e4, name=f"{('rear', 'front')[k]} axle on the track")
+        ocp.path_constraint(
+            stadium_offset(px, py, a, R),
+            lb=-limit,
+            ub=limit,
+            soft=True,
+            weight=1e4,
+            name=f"{('rear', 'front')[k]} axle on the track",
+        )
     lap = path.length
     dense = path.polyline(0, lap, 4000)
 
     def outcome(t: np.ndarray, xs: np.ndarray) -> dict:
         offsets = [stadium_offset(px, py, a, R) for px, py in body_points(xs, (0.0, p["L"]))]
         worst = float(np.max(np.abs(offsets))) + _HALF_WIDTH
-        nearest = np.argmin(np.hypot(xs[:, None, 0] - dense[None, :, 0],
-                                     xs[:, None, 1] - dense[None, :, 1]), axis=1)
+        nearest = np.argmin(
+            np.hypot(xs[:, None, 0] - dense[None, :, 0], xs[:, None, 1] - dense[None, :, 1]), axis=1
+        )
         step = (np.diff(nearest) + len(dense) // 2) % len(dense) - len(dense) // 2
         return {
             "laps completed": float(np.sum(step)) / len(dense),
@@ -580,12 +662,24 @@ def car_track(mismatch: Mismatch = Mismatch(), V: float = 2.5, half_width: float
 
     edges = [path.polyline(0, lap, 400, offset=w) for w in (-half_width, half_width)]
     return Scenario(
-        "car", "track", f"oval track {2 * half_width:g} m wide at {V:g} m/s, a full lap",
-        ocp, plant, np.array([0.0, -R, 0.0, 0.0]), round((ramp / 2 + 1.1 * lap / V) / dt) * dt,
-        dt, N, xr_fn, [0, 1], ramp, _CAR_DISTURBED,
+        "car",
+        "track",
+        f"oval track {2 * half_width:g} m wide at {V:g} m/s, a full lap",
+        ocp,
+        plant,
+        np.array([0.0, -R, 0.0, 0.0]),
+        round((ramp / 2 + 1.1 * lap / V) / dt) * dt,
+        dt,
+        N,
+        xr_fn,
+        [0, 1],
+        ramp,
+        _CAR_DISTURBED,
         scenery={"track": edges},
-        overlays=[Polyline(path.polyline(0, lap, offset=w), _EDGE_RGBA, 0.012)
-                  for w in (-half_width, half_width)]
+        overlays=[
+            Polyline(path.polyline(0, lap, offset=w), _EDGE_RGBA, 0.012)
+            for w in (-half_width, half_width)
+        ]
         + [Polyline(path.polyline(0, lap), _REF_RGBA, 0.006)],
         outcome=outcome,
     )
@@ -606,41 +700,72 @@ def car_lane_change(mismatch: Mismatch = Mismatch(), V: float = 1.5) -> Scenario
     ocp, x = _car_ocp("car_lane_change", p, xr_fn, ur_fn, N, dt, q=(5.0, 5.0, 2.0, 1.0))
     for k, (cx, cy) in enumerate(body_points(x, _FOOTPRINT[0])):
         gap = ca.sqrt((cx - obstacle[0]) ** 2 + (cy - obstacle[1]) ** 2 + 1e-9)
-        ocp.path_constraint(radius + _FOOTPRINT[1] + clearance - gap, soft=True, weight=1e4,
-                            name=f"obstacle clearance {k}")
+        ocp.path_constraint(
+            radius + _FOOTPRINT[1] + clearance - gap,
+            soft=True,
+            weight=1e4,
+            name=f"obstacle clearance {k}",
+        )
     for k, (_, py) in enumerate(body_points(x, (0.0, p["L"]))):
-        ocp.path_constraint(py, lb=road[0] + _HALF_WIDTH, ub=road[1] - _HALF_WIDTH, soft=True,
-                            weight=1e4, name=f"axle {k} on the road")
+        ocp.path_constraint(
+            py,
+            lb=road[0] + _HALF_WIDTH,
+            ub=road[1] - _HALF_WIDTH,
+            soft=True,
+            weight=1e4,
+            name=f"axle {k} on the road",
+        )
 
     def outcome(t: np.ndarray, xs: np.ndarray) -> dict:
-        gaps = [np.hypot(cx - obstacle[0], cy - obstacle[1]) - radius - _FOOTPRINT[1]
-                for cx, cy in body_points(xs, _FOOTPRINT[0])]
+        gaps = [
+            np.hypot(cx - obstacle[0], cy - obstacle[1]) - radius - _FOOTPRINT[1]
+            for cx, cy in body_points(xs, _FOOTPRINT[0])
+        ]
         ys = np.concatenate([py for _, py in body_points(xs, (0.0, p["L"]))])
         return {
             "min footprint clearance to the obstacle [m]": float(np.min(gaps)),
             "max lateral displacement [m]": float(xs[:, 1].max()),
-            "tyres on the road": float(ys.min() - _HALF_WIDTH >= road[0] - 1e-9
-                                       and ys.max() + _HALF_WIDTH <= road[1] + 1e-9),
+            "tyres on the road": float(
+                ys.min() - _HALF_WIDTH >= road[0] - 1e-9
+                and ys.max() + _HALF_WIDTH <= road[1] + 1e-9
+            ),
             "final lateral error [m]": float(abs(xs[-1, 1])),
         }
 
     end = 12.0
     edges = [np.array([[-1.0, y], [end, y]]) for y in road]
     return Scenario(
-        "car", "lane_change", "lane change around a stopped obstacle on a two-lane road",
-        ocp, plant, np.zeros(4), 8.0, dt, N, xr_fn, [0, 1], 0.0, _CAR_DISTURBED,
+        "car",
+        "lane_change",
+        "lane change around a stopped obstacle on a two-lane road",
+        ocp,
+        plant,
+        np.zeros(4),
+        8.0,
+        dt,
+        N,
+        xr_fn,
+        [0, 1],
+        0.0,
+        _CAR_DISTURBED,
         scenery={"track": edges, "obstacles": [(*obstacle, radius)]},
         overlays=[Polyline(e, _EDGE_RGBA, 0.012) for e in edges]
-        + [Polyline(np.array([[-1.0, lane / 2], [end, lane / 2]]), (0.9, 0.8, 0.2, 0.8), 0.006),
-           Polyline(np.array([[-1.0, 0.0], [end, 0.0]]), _REF_RGBA, 0.006),
-           Solid("cylinder", (*obstacle, 0.08), (radius, 0.08))],
+        + [
+            Polyline(np.array([[-1.0, lane / 2], [end, lane / 2]]), (0.9, 0.8, 0.2, 0.8), 0.006),
+            Polyline(np.array([[-1.0, 0.0], [end, 0.0]]), _REF_RGBA, 0.006),
+            Solid("cylinder", (*obstacle, 0.08), (radius, 0.08)),
+        ],
         outcome=outcome,
     )
 
 
 SCENARIOS: dict[str, dict[str, Callable[..., Scenario]]] = {
-    "drone": {"hover": drone_hover, "point": drone_point, "figure8": drone_figure8,
-              "obstacle": drone_obstacle},
+    "drone": {
+        "hover": drone_hover,
+        "point": drone_point,
+        "figure8": drone_figure8,
+        "obstacle": drone_obstacle,
+    },
     "car": {"circle": car_circle, "track": car_track, "lane_change": car_lane_change},
 }
 

@@ -22,8 +22,13 @@ from nmpc.benchmarks.cells import make_spec, run_cell
 from nmpc.cli import build_parser
 from nmpc.cli import main as nmpc_main
 
-FAMILIES = {"single_shooting", "multiple_shooting", "collocation", "piecewise_constant",
-            "polynomial"}
+FAMILIES = {
+    "single_shooting",
+    "multiple_shooting",
+    "collocation",
+    "piecewise_constant",
+    "polynomial",
+}
 
 
 def bench(argv: list[str]) -> int:
@@ -39,8 +44,19 @@ def parse(argv: list[str]) -> argparse.Namespace:
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     start = time.perf_counter()
-    rc = bench(["--quick", "--jobs", "2", "--out", str(out / "results.json"),
-                "--plot", str(out / "results.png"), "--report", str(out / "results.md")])
+    rc = bench(
+        [
+            "--quick",
+            "--jobs",
+            "2",
+            "--out",
+            str(out / "results.json"),
+            "--plot",
+            str(out / "results.png"),
+            "--report",
+            str(out / "results.md"),
+        ]
+    )
     elapsed = time.perf_counter() - start
     return rc, elapsed, out, suite.load(out / "results.json")
 
@@ -56,14 +72,22 @@ def test_quick_runs_in_time_and_covers_the_matrix(quick):
     problems = {c["spec"]["problem"] for c in open_loop}
     assert len(problems) >= 3
     for problem in problems:
-        families = {c["spec"]["method"].partition(":")[0] for c in open_loop
-                    if c["spec"]["problem"] == problem and c["metrics"]["success"]}
+        families = {
+            c["spec"]["method"].partition(":")[0]
+            for c in open_loop
+            if c["spec"]["problem"] == problem and c["metrics"]["success"]
+        }
         assert FAMILIES <= families, (problem, families)
     mujoco = [c for c in cells if c["spec"]["problem"].startswith("mujoco:")]
     assert mujoco and mujoco[0]["metrics"]["failed_steps"] == 0
     assert mujoco[0]["metrics"]["tracking_rmse"] < 0.05
-    for name in ("results.csv", "results.png", "results.md", "results_pareto.png",
-                 "results_closed_loop.png"):
+    for name in (
+        "results.csv",
+        "results.png",
+        "results.md",
+        "results_pareto.png",
+        "results_closed_loop.png",
+    ):
         assert (out / name).stat().st_size > 0
     assert "| best |" in (out / "results.md").read_text()
 
@@ -104,25 +128,32 @@ def test_results_match_the_schema(quick):
 
 def test_a_second_run_agrees_on_every_non_timing_field(quick):
     doc = quick[3]
-    again = [c for c in doc["cells"] if c["spec"]["problem"] in ("car_circle", "bryson_denham")
-             or c["spec"]["mode"] == "closed_loop"]
+    again = [
+        c
+        for c in doc["cells"]
+        if c["spec"]["problem"] in ("car_circle", "bryson_denham")
+        or c["spec"]["mode"] == "closed_loop"
+    ]
     assert {c["spec"]["method"].partition(":")[0] for c in again} >= FAMILIES | {"baseline"}
     rerun = suite.run_suite([c["spec"] for c in again], jobs=1)
     assert suite.compare({"cells": again}, rerun, rtol=0.0, atol=0.0) == []
     changed = copy.deepcopy(rerun)
     changed["cells"][0]["metrics"]["iterations"] += 1
     changed["cells"][0]["timing"]["solve_time_median"] *= 3
-    assert suite.compare(rerun, changed) == [f"cells[0].metrics.iterations: "
-                                            f"{rerun['cells'][0]['metrics']['iterations']!r} vs "
-                                            f"{changed['cells'][0]['metrics']['iterations']!r}"]
+    assert suite.compare(rerun, changed) == [
+        f"cells[0].metrics.iterations: "
+        f"{rerun['cells'][0]['metrics']['iterations']!r} vs "
+        f"{changed['cells'][0]['metrics']['iterations']!r}"
+    ]
 
 
 @pytest.mark.parametrize("method", ["single_shooting", "collocation:degree=3"])
 def test_accuracy_column_catches_a_too_coarse_grid(method):
     """Bryson-Denham's x <= 1/9 is active on [1/3, 2/3]: between the nodes of a coarse grid
     the re-simulated state rises above it, far more than on a fine grid."""
-    coarse, fine = (run_cell(make_spec("open_loop", "bryson_denham", method, N=N, repeat=1))
-                    for N in (10, 80))
+    coarse, fine = (
+        run_cell(make_spec("open_loop", "bryson_denham", method, N=N, repeat=1)) for N in (10, 80)
+    )
     vc, vf = coarse["metrics"]["path_violation"], fine["metrics"]["path_violation"]
     print(f"\n{method}: between-grid violation N=10 {vc:.2e}, N=80 {vf:.2e}")
     assert coarse["metrics"]["success"] and fine["metrics"]["success"]
@@ -132,21 +163,42 @@ def test_accuracy_column_catches_a_too_coarse_grid(method):
 
 
 def test_cli_matrix_and_errors(capsys):
-    args = parse(["--problems", "bryson_denham", "-N", "10,20", "--method",
-                  "collocation:degree=3,scheme=radau;polynomial:order=2,segments=5",
-                  "--method", "multiple_shooting", "--solver-option", "tol=1e-10"])
+    args = parse(
+        [
+            "--problems",
+            "bryson_denham",
+            "-N",
+            "10,20",
+            "--method",
+            "collocation:degree=3,scheme=radau;polynomial:order=2,segments=5",
+            "--method",
+            "multiple_shooting",
+            "--solver-option",
+            "tol=1e-10",
+        ]
+    )
     specs = matrix_from_args(args)
     assert [(s["method"], s["N"]) for s in specs] == [
-        (m, N) for N in (10, 20) for m in ("collocation:degree=3,scheme=radau",
-                                           "polynomial:order=2,segments=5",
-                                           "multiple_shooting")]
+        (m, N)
+        for N in (10, 20)
+        for m in (
+            "collocation:degree=3,scheme=radau",
+            "polynomial:order=2,segments=5",
+            "multiple_shooting",
+        )
+    ]
     assert all(s["options"] == {"tol": 1e-10} and s["mode"] == "open_loop" for s in specs)
     loops = matrix_from_args(parse(["--scenarios", "car_circle", "--method", "single_shooting"]))
-    assert [(s["mode"], s["method"]) for s in loops] == [("closed_loop", "single_shooting"),
-                                                        ("closed_loop", "baseline")]
-    for bad in (["--method", "collocation:degree=3;shooting"],
-                ["--method", "collocation:order=3"], ["--problems", "nope"],
-                ["--scenarios", "mujoco:car/nope"]):
+    assert [(s["mode"], s["method"]) for s in loops] == [
+        ("closed_loop", "single_shooting"),
+        ("closed_loop", "baseline"),
+    ]
+    for bad in (
+        ["--method", "collocation:degree=3;shooting"],
+        ["--method", "collocation:order=3"],
+        ["--problems", "nope"],
+        ["--scenarios", "mujoco:car/nope"],
+    ):
         with pytest.raises(ValueError):
             matrix_from_args(parse(bad))
     assert bench(["--list"]) == 0
@@ -163,8 +215,9 @@ def test_missing_executor_package_says_what_to_install(monkeypatch):
 
 
 def _small_matrix() -> list[dict]:
-    return suite.build_matrix(["bryson_denham"], ["multiple_shooting", "collocation:degree=3"],
-                              [10], repeat=1)
+    return suite.build_matrix(
+        ["bryson_denham"], ["multiple_shooting", "collocation:degree=3"], [10], repeat=1
+    )
 
 
 @pytest.mark.parametrize("executor", ["dask", "ray"])
@@ -184,8 +237,10 @@ def test_best_cells_and_pareto_front(quick):
     assert len([i for i in best if i.startswith("open_loop")]) == len(groups)
     for cells in groups.values():
         front = report.pareto_front(cells)
-        fastest = min((c for c in cells if c["metrics"]["success"]),
-                      key=lambda c: c["timing"]["solve_time_median"])
+        fastest = min(
+            (c for c in cells if c["metrics"]["success"]),
+            key=lambda c: c["timing"]["solve_time_median"],
+        )
         assert front[0]["id"] == fastest["id"]
         pairs = zip(front, front[1:], strict=False)
         assert all(report.accuracy(a) > report.accuracy(b) for a, b in pairs)

@@ -7,8 +7,21 @@ from nmpc.cli import main
 
 def test_solve_with_a_transcription_and_plot(tmp_path, capsys):
     out = tmp_path / "cp.png"
-    assert main(["solve", "cartpole_swingup", "--method", "collocation:degree=3",
-                 "-N", "50", "--plot", str(out)]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                "cartpole_swingup",
+                "--method",
+                "collocation:degree=3",
+                "-N",
+                "50",
+                "--plot",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "Solve_Succeeded" in text and "53.6628" in text
     assert out.stat().st_size > 10_000
@@ -18,8 +31,17 @@ def test_solve_with_pontryagin_and_hjb(capsys):
     assert main(["solve", "min_time_double_integrator", "--method", "pontryagin"]) == 0
     text = capsys.readouterr().out
     assert "switches    [1.]" in text and "final time  2 s" in text
-    assert main(["solve", "min_time_double_integrator", "--method",
-                 "hjb:nodes=121,controls=3,dt=0.05,box=[(-1.5,1.5),(-1.5,1.5)]"]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                "min_time_double_integrator",
+                "--method",
+                "hjb:nodes=121,controls=3,dt=0.05,box=[(-1.5,1.5),(-1.5,1.5)]",
+            ]
+        )
+        == 0
+    )
     v = float(capsys.readouterr().out.split("V(x0)")[1].split()[0])
     assert v == pytest.approx(2.0, abs=0.1)
 
@@ -48,8 +70,9 @@ def test_the_console_script_and_python_m_nmpc_agree_on_the_version():
 
     script = Path(sys.executable).with_name("nmpc")
     a = subprocess.run([str(script), "--version"], capture_output=True, text=True, check=True)
-    b = subprocess.run([sys.executable, "-m", "nmpc", "--version"], capture_output=True,
-                       text=True, check=True)
+    b = subprocess.run(
+        [sys.executable, "-m", "nmpc", "--version"], capture_output=True, text=True, check=True
+    )
     assert a.stdout == b.stdout == f"nmpc {nmpc.__version__}\n"
 
 
@@ -61,8 +84,11 @@ def test_list_shows_every_problem_scenario_and_method_of_the_registries(capsys):
     from nmpc.transcription import METHODS
 
     assert main(["list"]) == 0
-    names = {line.split()[0] for line in capsys.readouterr().out.splitlines()
-             if line.startswith("  ") and line.strip()}
+    names = {
+        line.split()[0]
+        for line in capsys.readouterr().out.splitlines()
+        if line.startswith("  ") and line.strip()
+    }
     expected = set(PROBLEMS) | set(METHODS) | set(EXACT_METHODS) | set(scenario_names())
     assert expected <= names
     assert set(SCENARIOS) <= names  # "drone figure8", "car circle", ...
@@ -85,18 +111,22 @@ def _parse(argv):
     return vars(build_parser().parse_args(argv))
 
 
-@pytest.mark.parametrize("old, new", [
-    (["sim", "drone", "--horizon", "12"], ["sim", "drone", "-N", "12"]),
-    (["sim", "drone", "--trace", "t.npz"], ["sim", "drone", "--out", "t.npz"]),
-    (["sim", "drone", "--no-progress"], ["sim", "drone", "-q"]),
-    (["bench", "--N", "10,20"], ["bench", "-N", "10,20"]),
-    (["bench", "--methods", "a;b"], ["bench", "--method", "a;b"]),
-    (["bench", "--loop-methods", "a"], ["bench", "--loop-method", "a"]),
-    (["bench", "--loop-N", "7"], ["bench", "--loop-intervals", "7"]),
-])
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        (["sim", "drone", "--horizon", "12"], ["sim", "drone", "-N", "12"]),
+        (["sim", "drone", "--trace", "t.npz"], ["sim", "drone", "--out", "t.npz"]),
+        (["sim", "drone", "--no-progress"], ["sim", "drone", "-q"]),
+        (["bench", "--N", "10,20"], ["bench", "-N", "10,20"]),
+        (["bench", "--methods", "a;b"], ["bench", "--method", "a;b"]),
+        (["bench", "--loop-methods", "a"], ["bench", "--loop-method", "a"]),
+        (["bench", "--loop-N", "7"], ["bench", "--loop-intervals", "7"]),
+    ],
+)
 def test_old_spellings_warn_and_mean_the_new_flag(old, new):
-    with pytest.warns(FutureWarning, match=f"{old[-2] if old[-1][0] != '-' else old[-1]} is "
-                                           "deprecated"):
+    with pytest.warns(
+        FutureWarning, match=f"{old[-2] if old[-1][0] != '-' else old[-1]} is deprecated"
+    ):
         got = _parse(old)
     assert got == _parse(new)
 
@@ -105,8 +135,25 @@ def test_unified_flags_drive_solve(tmp_path, capsys):
     import json
 
     out, fig = tmp_path / "sol.json", tmp_path / "sol.png"
-    assert main(["solve", "bryson_denham", "--method", "collocation:degree=3", "--intervals", "20",
-                 "--solver-option", "tol=1e-10", "--plot", str(fig), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "solve",
+                "bryson_denham",
+                "--method",
+                "collocation:degree=3",
+                "--intervals",
+                "20",
+                "--solver-option",
+                "tol=1e-10",
+                "--plot",
+                str(fig),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     data = json.loads(out.read_text())
     assert data["success"] and len(data["t"]) == 21
     assert data["objective"] == pytest.approx(4.0, rel=2e-2)  # J* = 4 / (9 l) = 4 for l = 1/9
@@ -123,9 +170,21 @@ def test_flags_that_do_not_apply_to_an_exact_method_are_named(capsys):
 
 def test_exact_methods_plot_their_own_pictures(tmp_path):
     pmp, hjb = tmp_path / "pmp.png", tmp_path / "hjb.png"
-    assert main(["solve", "min_time_double_integrator", "--method", "pontryagin",
-                 "--plot", str(pmp)]) == 0
-    assert main(["solve", "min_time_double_integrator", "--method",
-                 "hjb:nodes=61,controls=3,dt=0.05,box=[(-1.5,1.5),(-1.5,1.5)]",
-                 "--plot", str(hjb)]) == 0
+    assert (
+        main(["solve", "min_time_double_integrator", "--method", "pontryagin", "--plot", str(pmp)])
+        == 0
+    )
+    assert (
+        main(
+            [
+                "solve",
+                "min_time_double_integrator",
+                "--method",
+                "hjb:nodes=61,controls=3,dt=0.05,box=[(-1.5,1.5),(-1.5,1.5)]",
+                "--plot",
+                str(hjb),
+            ]
+        )
+        == 0
+    )
     assert pmp.stat().st_size > 10_000 and hjb.stat().st_size > 10_000

@@ -114,5 +114,4 @@ def test_vector_signal_with_as_many_samples_as_entries():
     from nmpc.ocp.signals import as_signal
 
     s = as_signal(lambda t: np.array([np.sin(t), 10 + np.cos(t)]))
-    np.testing.assert_allclose(s(np.array([0.0, 1.0])),
-                               [[0, 11], [np.sin(1), 10 + np.cos(1)]])
+    np.testing.assert_allclose(s(np.array([0.0, 1.0])), [[0, 11], [np.sin(1), 10 + np.cos(1)]])

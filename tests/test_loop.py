@@ -17,7 +17,7 @@ def test_hjb_policy_stabilises_the_double_integrator_in_the_closed_loop():
     # time optimal: T* = 2 from (1, 0); the grid policy chatters near the origin
     reached = np.flatnonzero(np.linalg.norm(tr.x, axis=1) < 0.1)
     assert reached.size and tr.t[reached[0]] < 2.2
-    assert np.all(np.linalg.norm(tr.x[reached[0]:], axis=1) < 0.15)
+    assert np.all(np.linalg.norm(tr.x[reached[0] :], axis=1) < 0.15)
 
 
 def test_trace_round_trips_through_npz_and_csv(tmp_path):

@@ -44,8 +44,15 @@ def test_unconstrained_mpc_with_lqr_terminal_cost_is_the_lqr_law(backend):
     dt, N = 0.1, 10
     # reference: scipy's DARE on the exact zero-order-hold discretisation (expm)
     K, _ = discrete_lqr(*discretize(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], dt))
-    ctrl = MPC(lq_ocp(N, dt), backend[0], N=N, dt=dt, terminal_cost="lqr",
-               target=(np.zeros(2), np.zeros(1)), **backend[1])
+    ctrl = MPC(
+        lq_ocp(N, dt),
+        backend[0],
+        N=N,
+        dt=dt,
+        terminal_cost="lqr",
+        target=(np.zeros(2), np.zeros(1)),
+        **backend[1],
+    )
     for x0 in ([1.0, -0.5], [-0.3, 2.0]):
         u = ctrl.step(np.array(x0), 0.0)
         np.testing.assert_allclose(u, -K @ np.array(x0), atol=1e-6)
@@ -168,8 +175,9 @@ def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch
     assert tr.fallback.sum() == 10 and tr.steps == 30
     for i in np.flatnonzero(tr.fallback):
         # the applied control is the next control of the previous accepted plan
-        np.testing.assert_allclose(tr.u[i], np.clip(plans[i - 1][2][1], ocp.compile().u_lb,
-                                                    ocp.compile().u_ub))
+        np.testing.assert_allclose(
+            tr.u[i], np.clip(plans[i - 1][2][1], ocp.compile().u_lb, ocp.compile().u_ub)
+        )
     assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.3)
 
 
@@ -180,8 +188,10 @@ def test_iteration_cap_counts_as_failure_and_the_loop_runs_on():
     plant.reset(np.zeros(4))
     tr = closed_loop(ctrl, plant, steps=20)
     assert tr.steps == 20 and (~tr.success).any()
-    assert all(s in ("Maximum_Iterations_Exceeded", "Solve_Succeeded",
-                     "Solved_To_Acceptable_Level") for s in tr.status)
+    assert all(
+        s in ("Maximum_Iterations_Exceeded", "Solve_Succeeded", "Solved_To_Acceptable_Level")
+        for s in tr.status
+    )
     assert np.all(np.isfinite(tr.u))
 
 
@@ -209,19 +219,32 @@ def test_soft_constraints_recover_from_a_violating_state():
     assert tr.success.all()
     inside = np.flatnonzero(np.abs(tr.x[:, 1]) <= 1.0 + 1e-6)
     assert inside[0] <= 4  # back within the limit after braking at full force
-    assert np.all(np.abs(tr.x[inside[0]:, 1]) <= 1.0 + 1e-5)
+    assert np.all(np.abs(tr.x[inside[0] :, 1]) <= 1.0 + 1e-5)
     assert abs(tr.x[-1, 0] - 1.0) < 0.05
 
 
 def test_terminal_set_constraint():
     dt, N = 0.1, 5
-    ctrl = MPC(lq_ocp(N, dt), "multiple_shooting", N=N, dt=dt, terminal_cost="lqr",
-               target=(np.zeros(2), np.zeros(1)), terminal_set=0.01)
+    ctrl = MPC(
+        lq_ocp(N, dt),
+        "multiple_shooting",
+        N=N,
+        dt=dt,
+        terminal_cost="lqr",
+        target=(np.zeros(2), np.zeros(1)),
+        terminal_set=0.01,
+    )
     ctrl.step(np.array([1.0, -0.5]))
     xN = ctrl.plan[1][-1]
     assert xN @ ctrl.P @ xN <= 0.01 + 1e-6  # active, to Ipopt tolerance
-    free = MPC(lq_ocp(N, dt), "multiple_shooting", N=N, dt=dt, terminal_cost="lqr",
-               target=(np.zeros(2), np.zeros(1)))
+    free = MPC(
+        lq_ocp(N, dt),
+        "multiple_shooting",
+        N=N,
+        dt=dt,
+        terminal_cost="lqr",
+        target=(np.zeros(2), np.zeros(1)),
+    )
     free.step(np.array([1.0, -0.5]))
     assert free.plan[1][-1] @ free.P @ free.plan[1][-1] > 0.01
 

@@ -20,8 +20,12 @@ GENERIC = ("mpc", "ocp", "transcription", "sims", "benchmarks")
 def wheel(tmp_path_factory) -> Path:
     """A wheel built from the working tree by pip, the way a user's install builds it."""
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out),
-                    str(ROOT)], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(ROOT)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     (path,) = out.glob("nmpc-*.whl")
     return path
 
@@ -37,8 +41,12 @@ def test_the_wheel_holds_only_the_nmpc_namespace(wheel):
             rel = src.relative_to(ROOT / folder).as_posix()
             target = f"nmpc/{rel}" if folder == "nmpc" else f"nmpc/{folder}/{rel}"
             assert target in modules, f"{src.relative_to(ROOT)} is missing from the wheel"
-    for data in ("nmpc/sims/assets/quadrotor.xml", "nmpc/sims/assets/car.xml",
-                 "nmpc/benchmarks/schema.json", "nmpc/benchmarks/PROBLEMS.md"):
+    for data in (
+        "nmpc/sims/assets/quadrotor.xml",
+        "nmpc/sims/assets/car.xml",
+        "nmpc/benchmarks/schema.json",
+        "nmpc/benchmarks/PROBLEMS.md",
+    ):
         assert data in names
 
 
@@ -46,63 +54,96 @@ def test_a_venv_with_only_the_wheel_imports_nmpc_and_no_generic_names(wheel, tmp
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)],
+        check=True,
+        capture_output=True,
+    )
     # the dependencies (numpy, casadi, ...) come from this test's environment: a path entry, so
     # its .pth files (among them the editable nmpc's finder) are not run
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
-                          check=True, capture_output=True, text=True).stdout.strip()
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     Path(site, "deps.pth").write_text(sysconfig.get_path("purelib") + "\n")
-    code = ("import importlib.util, nmpc.mpc, nmpc.sims; "
-            "print(nmpc.__file__); "
-            f"print([m for m in {GENERIC!r} if importlib.util.find_spec(m) is not None])")
-    out = subprocess.run([str(py), "-c", code], cwd=tmp_path, check=True, capture_output=True,
-                         text=True).stdout.splitlines()
+    code = (
+        "import importlib.util, nmpc.mpc, nmpc.sims; "
+        "print(nmpc.__file__); "
+        f"print([m for m in {GENERIC!r} if importlib.util.find_spec(m) is not None])"
+    )
+    out = subprocess.run(
+        [str(py), "-c", code], cwd=tmp_path, check=True, capture_output=True, text=True
+    ).stdout.splitlines()
     assert out[0].startswith(site)
     assert out[1] == "[]"
     for name in GENERIC:
-        res = subprocess.run([str(py), "-c", f"import {name}"], cwd=tmp_path, capture_output=True,
-                             text=True)
+        res = subprocess.run(
+            [str(py), "-c", f"import {name}"], cwd=tmp_path, capture_output=True, text=True
+        )
         assert res.returncode != 0 and "No module named" in res.stderr
 
 
 def test_the_installed_environment_has_no_generic_top_level_names(tmp_path):
     code = f"import importlib.util; print([m for m in {GENERIC!r} if importlib.util.find_spec(m)])"
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True,
-                         capture_output=True, text=True).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, check=True, capture_output=True, text=True
+    ).stdout.strip()
     assert out == "[]"
 
 
 def test_the_top_level_names_a_user_needs_first():
     import nmpc
 
-    assert set(nmpc.__all__) == {"OCP", "solve", "resimulate", "MPC", "closed_loop",
-                                 "ModelPlant", "__version__"}
+    assert set(nmpc.__all__) == {
+        "OCP",
+        "solve",
+        "resimulate",
+        "MPC",
+        "closed_loop",
+        "ModelPlant",
+        "__version__",
+    }
     from nmpc.mpc import MPC, ModelPlant, closed_loop
     from nmpc.ocp import OCP
     from nmpc.transcription import resimulate, solve
 
-    assert (nmpc.OCP, nmpc.solve, nmpc.resimulate, nmpc.MPC, nmpc.closed_loop,
-            nmpc.ModelPlant) == (OCP, solve, resimulate, MPC, closed_loop, ModelPlant)
+    assert (nmpc.OCP, nmpc.solve, nmpc.resimulate, nmpc.MPC, nmpc.closed_loop, nmpc.ModelPlant) == (
+        OCP,
+        solve,
+        resimulate,
+        MPC,
+        closed_loop,
+        ModelPlant,
+    )
 
 
 def test_imports_inside_the_project_are_relative_or_qualified():
     import re
 
     bare = re.compile(r"^\s*(from|import)\s+(ocp|transcription|mpc|sims|benchmarks)\b", re.M)
-    offenders = [str(p.relative_to(ROOT)) for folder in (*FOLDERS, "tests")
-                 for p in (ROOT / folder).rglob("*.py") if bare.search(p.read_text())]
+    offenders = [
+        str(p.relative_to(ROOT))
+        for folder in (*FOLDERS, "tests")
+        for p in (ROOT / folder).rglob("*.py")
+        if bare.search(p.read_text())
+    ]
     assert offenders == []
 
 
 def test_citations_of_the_standard_problems_point_into_the_repository():
-    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
-                             check=True).stdout.split()
+    tracked = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
     assert "benchmarks/PROBLEMS.md" in tracked
     for name in tracked:
         path = ROOT / name
-        if name == "tests/test_packaging.py" or path.suffix in (".png", ".mp4", ".gif") or \
-                not path.is_file():
+        if (
+            name == "tests/test_packaging.py"
+            or path.suffix in (".png", ".mp4", ".gif")
+            or not path.is_file()
+        ):
             continue
         text = path.read_text(errors="ignore")
         for line in text.splitlines():

@@ -43,8 +43,10 @@ def car_trace(K: int = 80, N: int = 15, dt: float = 0.05, margins: bool = True) 
 
     def circle(tt: np.ndarray, offset: np.ndarray | float = 0.0) -> np.ndarray:
         r = R + offset
-        return np.stack([r * np.cos(w * tt), r * np.sin(w * tt), w * tt + np.pi / 2,
-                         np.full_like(tt, V)], axis=-1)
+        return np.stack(
+            [r * np.cos(w * tt), r * np.sin(w * tt), w * tt + np.pi / 2, np.full_like(tt, V)],
+            axis=-1,
+        )
 
     ref = circle(t)
     x = circle(t, 0.3 * np.exp(-t))
@@ -53,10 +55,20 @@ def car_trace(K: int = 80, N: int = 15, dt: float = 0.05, margins: bool = True) 
     u[:5, 1] = 0.5
     h = np.hypot(x[:, 0], x[:, 1] - 2.0) - 0.2  # outside the disc obstacle at (0, 2)
     m = np.column_stack([h, np.full(K + 1, np.inf), 1.0 + 0.1 * np.sin(t)]) if margins else None
-    return Trace(t=t, x=x, u=u, ref=ref, plans=plans, plan_t=t[:K, None] + dt * np.arange(N + 1),
-                 margins=m, state_names=list(CAR_STATES),
-                 control_names=["a [m/s^2]", "delta [rad]"],
-                 u_lb=np.array([-3.0, -0.5]), u_ub=np.array([3.0, 0.5]), **_stats(K, rng))
+    return Trace(
+        t=t,
+        x=x,
+        u=u,
+        ref=ref,
+        plans=plans,
+        plan_t=t[:K, None] + dt * np.arange(N + 1),
+        margins=m,
+        state_names=list(CAR_STATES),
+        control_names=["a [m/s^2]", "delta [rad]"],
+        u_lb=np.array([-3.0, -0.5]),
+        u_ub=np.array([3.0, 0.5]),
+        **_stats(K, rng),
+    )
 
 
 def drone_trace(K: int = 100, N: int = 10, dt: float = 0.05) -> Trace:
@@ -75,8 +87,16 @@ def drone_trace(K: int = 100, N: int = 10, dt: float = 0.05) -> Trace:
     x = helix(t) + rng.normal(0, 0.01, (K + 1, 12))
     plans = np.stack([helix(t[k] + dt * np.arange(N + 1)) for k in range(K)])
     u = np.clip(0.066 + rng.normal(0, 0.01, (K, 4)), 0.0, 0.15)
-    return Trace(t=t, x=x, u=u, ref=helix(t)[:, :3], plans=plans,
-                 u_lb=np.zeros(4), u_ub=np.full(4, 0.15), **_stats(K, rng))
+    return Trace(
+        t=t,
+        x=x,
+        u=u,
+        ref=helix(t)[:, :3],
+        plans=plans,
+        u_lb=np.zeros(4),
+        u_ub=np.full(4, 0.15),
+        **_stats(K, rng),
+    )
 
 
 def _png(path) -> None:
@@ -110,10 +130,17 @@ def test_plot_trace_drone_groups_states(tmp_path):
 
 
 def test_car_topdown(tmp_path):
-    track = [np.column_stack([r * np.cos(a), r * np.sin(a)])
-             for r in (1.5, 2.5) for a in [np.linspace(0, 2 * np.pi, 100)]]
-    fig = plot_car_topdown(car_trace(), tmp_path / "top.png", track=track,
-                           obstacles=[(0.0, 2.0, 0.2), (-2.0, 0.0, 0.15)])
+    track = [
+        np.column_stack([r * np.cos(a), r * np.sin(a)])
+        for r in (1.5, 2.5)
+        for a in [np.linspace(0, 2 * np.pi, 100)]
+    ]
+    fig = plot_car_topdown(
+        car_trace(),
+        tmp_path / "top.png",
+        track=track,
+        obstacles=[(0.0, 2.0, 0.2), (-2.0, 0.0, 0.15)],
+    )
     assert len(fig.axes) == 1
     _png(tmp_path / "top.png")
     no_ref = dataclasses.replace(car_trace(), ref=None, plans=None)
@@ -121,10 +148,15 @@ def test_car_topdown(tmp_path):
 
 
 def test_drone_3d(tmp_path):
-    obstacles = [(0.0, 1.0, 1.2, 0.15), {"center": (-1.0, 0.0), "radius": 0.1, "z": (0, 2)},
-                 (1.0, -0.5, 0.1)]
-    gates = [((1.0, 0.0, 0.5), np.pi / 2, 0.4), {"center": (-1.0, 0.0, 1.1),
-                                                  "normal": (0, -1, 0), "size": (0.5, 0.3)}]
+    obstacles = [
+        (0.0, 1.0, 1.2, 0.15),
+        {"center": (-1.0, 0.0), "radius": 0.1, "z": (0, 2)},
+        (1.0, -0.5, 0.1),
+    ]
+    gates = [
+        ((1.0, 0.0, 0.5), np.pi / 2, 0.4),
+        {"center": (-1.0, 0.0, 1.1), "normal": (0, -1, 0), "size": (0.5, 0.3)},
+    ]
     fig = plot_drone_3d(drone_trace(), tmp_path / "d3.png", obstacles=obstacles, gates=gates)
     assert len(fig.axes) == 1 and fig.axes[0].name == "3d"
     _png(tmp_path / "d3.png")
@@ -138,8 +170,13 @@ def test_summary_figures(tmp_path):
     fig = summary_figure(drone_trace(), "drone", tmp_path / "drone.png", gates=gates)
     assert len(fig.axes) == 1 + 1 + 1 + 1  # view, error, thrusts, solve time
     _png(tmp_path / "drone.png")
-    no_stats = dataclasses.replace(drone_trace(), ref=None, solve_time=np.zeros(0),
-                                   step_time=np.zeros(0), success=np.zeros(0, dtype=bool))
+    no_stats = dataclasses.replace(
+        drone_trace(),
+        ref=None,
+        solve_time=np.zeros(0),
+        step_time=np.zeros(0),
+        success=np.zeros(0, dtype=bool),
+    )
     assert len(summary_figure(no_stats, "drone", None).axes) == 4
 
 

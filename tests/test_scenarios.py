@@ -40,9 +40,11 @@ def test_hover_recovers_from_a_half_metre_offset_within_5_cm_and_holds(hover):
     err = np.linalg.norm(x[:, :3] - target, axis=1)
     assert err[0] == pytest.approx(0.5)
     settled = hover.outcome["settled within 5 cm at [s]"]
-    print(f"\nhover: within 5 cm from t = {settled:.2f} s to the end ({tr.t[-1]:.1f} s), "
-          f"final error {err[-1] * 1e3:.3f} mm, solve time median "
-          f"{np.median(tr.solve_time) * 1e3:.1f} ms")
+    print(
+        f"\nhover: within 5 cm from t = {settled:.2f} s to the end ({tr.t[-1]:.1f} s), "
+        f"final error {err[-1] * 1e3:.3f} mm, solve time median "
+        f"{np.median(tr.solve_time) * 1e3:.1f} ms"
+    )
     assert settled <= 1.5 and tr.t[-1] - settled >= 2.0
     assert np.all(err[tr.t >= settled] < 0.05) and err[-1] < 1e-3
     assert not tr.fallback.any()
@@ -53,10 +55,12 @@ def test_figure8_is_tracked_at_speed(method):
     scn = build("drone", "figure8")
     res = run(scn, method, duration=scn.window + 4.0)  # the speed ramp, then one 4 s lap
     s = res.trace.summary()
-    print(f"\nfigure8 with {method}: position RMSE {res.rmse() * 1e3:.2f} mm over t >= "
-          f"{scn.window} s at up to {res.outcome['peak speed [m/s]']:.2f} m/s; solve time "
-          f"median {s['solve_time_median'] * 1e3:.1f} ms, p95 {s['solve_time_p95'] * 1e3:.1f} ms, "
-          f"iterations median {s['iterations_median']:.0f}")
+    print(
+        f"\nfigure8 with {method}: position RMSE {res.rmse() * 1e3:.2f} mm over t >= "
+        f"{scn.window} s at up to {res.outcome['peak speed [m/s]']:.2f} m/s; solve time "
+        f"median {s['solve_time_median'] * 1e3:.1f} ms, p95 {s['solve_time_p95'] * 1e3:.1f} ms, "
+        f"iterations median {s['iterations_median']:.0f}"
+    )
     assert res.outcome["peak speed [m/s]"] > 2.0
     assert res.rmse() < FIGURE8_RMSE
     assert s["failed_steps"] == 0
@@ -65,9 +69,11 @@ def test_figure8_is_tracked_at_speed(method):
 def test_car_tracks_the_circle_at_1_5_m_per_s_within_5_cm(circle):
     tr, scn = circle.trace, circle.scenario
     lap = tr.t >= scn.window
-    print(f"\ncar circle: position RMSE {circle.rmse() * 1e3:.2f} mm over t in [{scn.window}, "
-          f"{tr.t[-1]:.1f}] s (one lap), {circle.outcome}; whole run including the start 0.3 m "
-          f"off the circle at rest: {tr.tracking_rmse([0, 1]) * 1e3:.0f} mm")
+    print(
+        f"\ncar circle: position RMSE {circle.rmse() * 1e3:.2f} mm over t in [{scn.window}, "
+        f"{tr.t[-1]:.1f}] s (one lap), {circle.outcome}; whole run including the start 0.3 m "
+        f"off the circle at rest: {tr.tracking_rmse([0, 1]) * 1e3:.0f} mm"
+    )
     assert tr.t[-1] - scn.window >= 2 * np.pi * 2.0 / 1.5 - 1e-9  # a whole lap in the window
     assert np.mean(circle.true_x[lap, 3]) == pytest.approx(1.5, abs=0.02)
     assert circle.rmse() < CIRCLE_RMSE
@@ -88,10 +94,12 @@ def test_car_completes_a_lap_of_the_track_without_leaving_it():
         dist = np.min(np.linalg.norm(p[:, None, :] - line[None, :, :], axis=2), axis=1)
         worst = max(worst, float(dist.max()) + 0.12)  # + half the width over the tyres
     heading_turned = (x[-1, 2] - x[0, 2]) / (2 * np.pi)
-    print(f"\ncar track: {res.outcome['laps completed']:.2f} laps at "
-          f"{np.max(x[:, 3]):.2f} m/s peak, tyres at most {worst:.3f} m from the centre line "
-          f"(half-width {half_width} m), max constraint violation "
-          f"{res.trace.max_violation():.2g}")
+    print(
+        f"\ncar track: {res.outcome['laps completed']:.2f} laps at "
+        f"{np.max(x[:, 3]):.2f} m/s peak, tyres at most {worst:.3f} m from the centre line "
+        f"(half-width {half_width} m), max constraint violation "
+        f"{res.trace.max_violation():.2g}"
+    )
     assert res.outcome["laps completed"] >= 1.0 and heading_turned >= 1.0
     assert worst <= half_width
     assert res.trace.summary()["failed_steps"] == 0
@@ -134,14 +142,40 @@ def test_model_versus_mujoco_prediction_error_over_one_second(hover, circle):
 
 def test_cli_writes_summary_video_plot_and_trace(tmp_path, capsys):
     video, plot, trace = tmp_path / "hover.mp4", tmp_path / "hover.png", tmp_path / "hover.npz"
-    argv = ["sim", "drone", "--scenario", "hover", "--method", "collocation", "-N", "20",
-            "--duration", "1.5", "--video", str(video), "--plot", str(plot),
-            "--out", str(trace), "-q"]
+    argv = [
+        "sim",
+        "drone",
+        "--scenario",
+        "hover",
+        "--method",
+        "collocation",
+        "-N",
+        "20",
+        "--duration",
+        "1.5",
+        "--video",
+        str(video),
+        "--plot",
+        str(plot),
+        "--out",
+        str(trace),
+        "-q",
+    ]
     assert nmpc_main(argv) == 0
     out = capsys.readouterr().out
     print(out)
-    for key in ("tracking", "position RMSE", "max violation", "median", "p95", "failed steps",
-                "fallback steps", "model error", "plot", "trace"):
+    for key in (
+        "tracking",
+        "position RMSE",
+        "max violation",
+        "median",
+        "p95",
+        "failed steps",
+        "fallback steps",
+        "model error",
+        "plot",
+        "trace",
+    ):
         assert key in out
     assert plot.is_file() and iio3.imread(plot).std() > 10
     saved = Trace.load(trace)
@@ -167,17 +201,18 @@ def test_cli_writes_summary_video_plot_and_trace(tmp_path, capsys):
     mask = np.abs(with_drone - without).max(axis=2) > 40
     last = frames[-1].astype(int)
     closer = (np.abs(last - with_drone).sum(axis=2) < np.abs(last - without).sum(axis=2))[mask]
-    print(f"drone covers {mask.sum()} pixels; the video frame matches it at "
-          f"{closer.mean():.0%} of them")
+    print(
+        f"drone covers {mask.sum()} pixels; the video frame matches it at "
+        f"{closer.mean():.0%} of them"
+    )
     assert mask.sum() > 500 and closer.mean() > 0.8
 
 
-def test_cli_completes_and_says_why_when_no_renderer_can_be_made(tmp_path, capsys,
-                                                                  monkeypatch):
-    monkeypatch.setattr("nmpc.sims.render.try_make_recorder",
-                        lambda *a, **k: (None, "no OpenGL context (test)"))
-    argv = ["sim", "car", "--duration", "0.5", "--video", str(tmp_path / "car.gif"),
-            "-q"]
+def test_cli_completes_and_says_why_when_no_renderer_can_be_made(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(
+        "nmpc.sims.render.try_make_recorder", lambda *a, **k: (None, "no OpenGL context (test)")
+    )
+    argv = ["sim", "car", "--duration", "0.5", "--video", str(tmp_path / "car.gif"), "-q"]
     assert nmpc_main(argv) == 0
     out = capsys.readouterr().out
     assert "video       not written: no OpenGL context (test)" in out
@@ -187,7 +222,8 @@ def test_cli_completes_and_says_why_when_no_renderer_can_be_made(tmp_path, capsy
 
 def test_cli_names_the_registered_scenarios_and_formats():
     assert {v: set(n) for v, n in SCENARIO_NAMES.items()} == {
-        v: set(n) for v, n in SCENARIOS.items()}
+        v: set(n) for v, n in SCENARIOS.items()
+    }
     assert {v: n[0] for v, n in SCENARIO_NAMES.items()} == DEFAULT_SCENARIO
     assert cli.VIDEO_FORMATS == VIDEO_FORMATS
 

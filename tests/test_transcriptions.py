@@ -119,9 +119,11 @@ def test_coarse_grid_violates_path_constraints_between_nodes(name):
 def test_a_solution_of_another_backend_warm_starts_any_backend(cartpole_solutions):
     ocp = get_problem("cartpole_swingup")
     start = cartpole_solutions["collocation-degree3-schemelegendre"]
-    for name, opts in [("polynomial", {"order": 3, "segments": 10}),
-                       ("piecewise_constant", {"segments": 50}),
-                       ("multiple_shooting", {})]:
+    for name, opts in [
+        ("polynomial", {"order": 3, "segments": 10}),
+        ("piecewise_constant", {"segments": 50}),
+        ("multiple_shooting", {}),
+    ]:
         key = backend_id((name, opts))
         warm = solve(ocp, name, N=50, guess=start, **opts)
         assert warm.success

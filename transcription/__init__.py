@@ -12,7 +12,21 @@ from .solution import Solution
 from .solve import solve
 
 __all__ = [
-    "METHODS", "NLP", "Collocation", "Context", "IpoptSolver", "MultipleShooting",
-    "PiecewiseConstant", "PolynomialControl", "RungeKutta", "SingleShooting", "Solution",
-    "Transcription", "get_method", "nlp_parameters", "register", "resimulate", "solve",
+    "METHODS",
+    "NLP",
+    "Collocation",
+    "Context",
+    "IpoptSolver",
+    "MultipleShooting",
+    "PiecewiseConstant",
+    "PolynomialControl",
+    "RungeKutta",
+    "SingleShooting",
+    "Solution",
+    "Transcription",
+    "get_method",
+    "nlp_parameters",
+    "register",
+    "resimulate",
+    "solve",
 ]

@@ -170,8 +170,10 @@ class Context:
         self.N = len(grid) - 1
         self.b = NLPBuilder()
         self.t0 = ca.SX.sym("t0")
-        self.x0 = ca.SX.sym("x0", prob.nx) if prob.x0_parametric else ca.DM(
-            prob.x0 if prob.x0 is not None else np.zeros(prob.nx)
+        self.x0 = (
+            ca.SX.sym("x0", prob.nx)
+            if prob.x0_parametric
+            else ca.DM(prob.x0 if prob.x0 is not None else np.zeros(prob.nx))
         )
         self.p = ca.SX.sym("p", prob.np_)
         self._refs: dict[float, ca.SX] = {}
@@ -196,9 +198,7 @@ class Context:
             if isinstance(tm, FreeTime):
                 self.T_index = self.b.nw
                 self.T_scale = max(abs(tm.guess), 1e-3)
-                self.T = self.b.variable(
-                    "T", 1, tm.lb, tm.ub, self.T_scale, "T", 0.0, tm.guess
-                )
+                self.T = self.b.variable("T", 1, tm.lb, tm.ub, self.T_scale, "T", 0.0, tm.guess)
             else:
                 self.T = float(tm)
 
@@ -234,9 +234,7 @@ class Context:
     def control(self, tau: float) -> ca.SX:
         """A control variable at tau with the control bounds and guess."""
         pr = self.prob
-        return self.b.variable(
-            "u", pr.nu, pr.u_lb, pr.u_ub, pr.u_scale, "u", tau, guess=pr.u_guess
-        )
+        return self.b.variable("u", pr.nu, pr.u_lb, pr.u_ub, pr.u_scale, "u", tau, guess=pr.u_guess)
 
     def initial_condition(self, x: ca.SX) -> None:
         """x(t0) = x0 (fixed or parametric); nothing if the initial state is free."""
@@ -275,8 +273,11 @@ class Context:
         if finite.size:
             sc = pr.x_scale[finite]
             self.b.constraint(
-                x[finite.tolist()] / ca.DM(sc), pr.x_lb[finite] / sc, pr.x_ub[finite] / sc,
-                "xb", tau,
+                x[finite.tolist()] / ca.DM(sc),
+                pr.x_lb[finite] / sc,
+                pr.x_ub[finite] / sc,
+                "xb",
+                tau,
             )
 
     def node(self, x: ca.SX, u: ca.SX | None) -> None:
@@ -410,12 +411,30 @@ class Context:
         if S_coef is not None:
             S_w = S_w + S_coef
         nlp = NLP(
-            w=w, lbw=lbw, ubw=ubw, w0=w0, f=b.cost, g=g, lbg=lbg, ubg=ubg, p=P,
-            param_slices=slices, reference_taus=taus, stages=b.stages,
-            w_slots=b.w_slots, g_slots=b.g_slots,
-            x_scale=pr.x_scale, u_scale=pr.u_scale,
-            trajectory=trajectory, fine=fine, control=control, method=method, prob=pr,
-            shift_w=S_w.tocsr(), shift_g=shift_matrix(b.g_slots, g.shape[0], dtau),
-            T_index=self.T_index, T_scale=self.T_scale,
+            w=w,
+            lbw=lbw,
+            ubw=ubw,
+            w0=w0,
+            f=b.cost,
+            g=g,
+            lbg=lbg,
+            ubg=ubg,
+            p=P,
+            param_slices=slices,
+            reference_taus=taus,
+            stages=b.stages,
+            w_slots=b.w_slots,
+            g_slots=b.g_slots,
+            x_scale=pr.x_scale,
+            u_scale=pr.u_scale,
+            trajectory=trajectory,
+            fine=fine,
+            control=control,
+            method=method,
+            prob=pr,
+            shift_w=S_w.tocsr(),
+            shift_g=shift_matrix(b.g_slots, g.shape[0], dtau),
+            T_index=self.T_index,
+            T_scale=self.T_scale,
         )
         return nlp

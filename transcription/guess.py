@@ -30,8 +30,10 @@ def initial_guess(nlp: NLP, x0: np.ndarray | None = None, guess=None) -> np.ndar
     xg = state_guess(nlp, x0)
     index, taus = nlp.state_slots
     if taus.size:
-        w[index] = np.stack([xg(tau) for tau in np.unique(taus)])[
-            np.searchsorted(np.unique(taus), taus)] / nlp.x_scale
+        w[index] = (
+            np.stack([xg(tau) for tau in np.unique(taus)])[np.searchsorted(np.unique(taus), taus)]
+            / nlp.x_scale
+        )
     return w
 
 

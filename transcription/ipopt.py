@@ -11,8 +11,19 @@ import numpy as np
 from .nlp import NLP
 
 #: nlpsol options that are not Ipopt's own (everything else goes to Ipopt).
-CASADI_OPTIONS = {"expand", "jit", "jit_options", "compiler", "error_on_fail", "print_time",
-                  "calc_lam_p", "calc_lam_x", "bound_consistency", "verbose", "record_time"}
+CASADI_OPTIONS = {
+    "expand",
+    "jit",
+    "jit_options",
+    "compiler",
+    "error_on_fail",
+    "print_time",
+    "calc_lam_p",
+    "calc_lam_x",
+    "bound_consistency",
+    "verbose",
+    "record_time",
+}
 
 
 @dataclass
@@ -69,8 +80,12 @@ class IpoptSolver:
     ) -> SolveResult:
         nlp = self.nlp
         args = dict(
-            x0=w0, p=p, lbx=nlp.lbw if lbw is None else lbw, ubx=nlp.ubw if ubw is None else ubw,
-            lbg=nlp.lbg, ubg=nlp.ubg,
+            x0=w0,
+            p=p,
+            lbx=nlp.lbw if lbw is None else lbw,
+            ubx=nlp.ubw if ubw is None else ubw,
+            lbg=nlp.lbg,
+            ubg=nlp.ubg,
         )
         if lam_x0 is not None:
             args["lam_x0"] = lam_x0
@@ -82,8 +97,18 @@ class IpoptSolver:
         except RuntimeError as err:  # evaluation errors surface here
             elapsed = time.perf_counter() - start
             nan = np.full(nlp.nw, np.nan)
-            return SolveResult(nan, np.nan, np.full(nlp.ng, np.nan), nan, np.full(nlp.ng, np.nan),
-                               False, f"Error: {str(err).splitlines()[0][:200]}", 0, elapsed, {})
+            return SolveResult(
+                nan,
+                np.nan,
+                np.full(nlp.ng, np.nan),
+                nan,
+                np.full(nlp.ng, np.nan),
+                False,
+                f"Error: {str(err).splitlines()[0][:200]}",
+                0,
+                elapsed,
+                {},
+            )
         elapsed = time.perf_counter() - start
         stats = self.solver.stats()
         return SolveResult(

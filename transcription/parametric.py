@@ -111,8 +111,14 @@ class PolynomialControl(Transcription):
             a, b = self._segment_bounds(j)
             scale = np.tile(pr.u_scale, n1)
             alpha = ctx.b.variable(
-                "alpha", n1 * pr.nu, np.tile(lb, n1) if bernstein else lb,
-                np.tile(ub, n1) if bernstein else ub, scale, "coef", a, guess.ravel(),
+                "alpha",
+                n1 * pr.nu,
+                np.tile(lb, n1) if bernstein else lb,
+                np.tile(ub, n1) if bernstein else ub,
+                scale,
+                "coef",
+                a,
+                guess.ravel(),
             )
             A = ca.reshape(alpha, pr.nu, n1)
             ctx.coefficients.append(A)

@@ -38,7 +38,6 @@ class _Shooting(Transcription):
         return x_next
 
 
-
 @register("single_shooting")
 class SingleShooting(_Shooting):
     """Controls as variables, states by integration from x0 (state bounds as constraints)."""

@@ -45,9 +45,7 @@ class Solution:
     p: np.ndarray = field(repr=False)
 
     @classmethod
-    def from_result(
-        cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float
-    ) -> Solution:
+    def from_result(cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float) -> Solution:
         pr = nlp.prob
         if np.all(np.isfinite(res.w)):
             t, x, u = (np.array(v) for v in nlp.trajectory(res.w, p))
@@ -121,13 +119,23 @@ class Solution:
         """Write the trajectories and the summary: ``.npz`` (arrays) or ``.json``."""
         path = Path(path)
         data = {
-            "method": self.method, "status": self.status, "success": self.success,
-            "objective": self.objective, "iterations": self.iterations, "T": self.T,
-            "solve_time": self.solve_time, "build_time": self.build_time,
+            "method": self.method,
+            "status": self.status,
+            "success": self.success,
+            "objective": self.objective,
+            "iterations": self.iterations,
+            "T": self.T,
+            "solve_time": self.solve_time,
+            "build_time": self.build_time,
             "constraint_violation": self.constraint_violation,
-            "state_names": list(self.state_names), "control_names": list(self.control_names),
-            "t": self.t, "x": self.x, "u": self.u,
-            "t_fine": self.t_fine, "x_fine": self.x_fine, "u_fine": self.u_fine,
+            "state_names": list(self.state_names),
+            "control_names": list(self.control_names),
+            "t": self.t,
+            "x": self.x,
+            "u": self.u,
+            "t_fine": self.t_fine,
+            "x_fine": self.x_fine,
+            "u_fine": self.u_fine,
         }
         if path.suffix == ".json":
             plain = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in data.items()}
