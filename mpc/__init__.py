@@ -1,6 +1,7 @@
 """How the loop is closed: MPC, LQR and iLQR controllers, plants, the closed loop, traces."""
 
 from .controller import Controller, Feedback, StepInfo
+from .linear import LinearMPC
 from .loop import closed_loop
 from .mpc import MPC
 from .plant import ModelPlant, Plant
@@ -10,6 +11,7 @@ __all__ = [
     "MPC",
     "Controller",
     "Feedback",
+    "LinearMPC",
     "ModelPlant",
     "Plant",
     "StepInfo",
