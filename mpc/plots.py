@@ -3,14 +3,12 @@
 Figures are built with ``matplotlib.figure.Figure`` directly, never through ``pyplot``, so no
 window is opened and nothing is kept in pyplot's figure registry; ``savefig`` renders with Agg.
 
-Units come from the component names: a label such as ``"px [m]"`` carries its unit, and the bare
-names of the shipped models (``px``, ``vx``, ``phi``, ``p``, ``v``, ``a``, ``delta``, ``f1``, ...)
-are looked up in ``UNITS``.
+Units come from the component names (see 'nmpc.ocp.labels'): a label such as "px [m]" carries
+its unit, the bare names of the shipped models are looked up in 'nmpc.ocp.labels.UNITS'.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,44 +17,11 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
+from nmpc.ocp.labels import component_groups, group_label, split_unit
+
 from .trace import Trace
 
 DPI = 100
-
-#: units of the bare state and control names of ``ocp.models`` (quadrotor, bicycle)
-UNITS: dict[str, str] = {
-    **dict.fromkeys(("px", "py", "pz"), "m"),
-    **dict.fromkeys(("vx", "vy", "vz", "v"), "m/s"),
-    **dict.fromkeys(("phi", "theta", "psi", "delta"), "rad"),
-    **dict.fromkeys(("p", "q", "r"), "rad/s"),
-    **dict.fromkeys(("f1", "f2", "f3", "f4"), "N"),
-    "a": "m/s^2",
-}
-
-#: what a panel of several components sharing one unit shows
-_QUANTITY = {
-    "m": "position",
-    "m/s": "velocity",
-    "rad": "angle",
-    "rad/s": "angular rate",
-    "N": "thrust",
-    "m/s^2": "acceleration",
-}
-
-_LABELLED = re.compile(r"^(.*\S)\s+\[([^\]]+)\]$")  # "px [m]", not "x[0]"
-
-
-def split_unit(name: str) -> tuple[str, str | None]:
-    """``("px", "m")`` for ``"px [m]"`` or a bare name in ``UNITS``; ``(name, None)`` otherwise."""
-    m = _LABELLED.match(name)
-    if m:
-        return m.group(1), m.group(2)
-    return name, UNITS.get(name)
-
-
-def pretty_unit(unit: str) -> str:
-    """A unit for display (``m/s^2`` -> ``m/s²``)."""
-    return unit.replace("^2", "²").replace("^3", "³")
 
 
 def component_names(names: Sequence[str], n: int, prefix: str) -> list[str]:
@@ -99,36 +64,6 @@ def check_trace(trace: Trace) -> None:
             raise ValueError(f"trace.{what} has {n} entries for {K} steps")
     component_names(trace.state_names, x.shape[1], "x")
     component_names(trace.control_names, u.shape[1], "u")
-
-
-def component_groups(names: Sequence[str], grouped: bool, size: int) -> list[list[int]]:
-    """Panels of component indices: one each, or runs of a shared unit of at most ``size``."""
-    if not grouped:
-        return [[i] for i in range(len(names))]
-    groups: list[list[int]] = []
-    last: object = object()
-    for i, name in enumerate(names):
-        unit = split_unit(name)[1]
-        if groups and unit == last and len(groups[-1]) < size:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-        last = unit
-    return groups
-
-
-def group_label(names: Sequence[str]) -> str:
-    """The y label of a panel showing ``names``, with the unit when they share one."""
-    parts = [split_unit(n) for n in names]
-    units = {u for _, u in parts}
-    if len(parts) == 1:
-        base, unit = parts[0]
-        return base if unit is None else f"{base} [{pretty_unit(unit)}]"
-    if len(units) == 1 and None not in units:
-        unit = units.pop()
-        quantity = _QUANTITY.get(unit, ", ".join(b for b, _ in parts))
-        return f"{quantity} [{pretty_unit(unit)}]"
-    return ", ".join(names)
 
 
 def failure_masks(trace: Trace) -> tuple[np.ndarray, np.ndarray]:
