@@ -43,9 +43,11 @@ def cartpole_swingup(T: float = 2.0, u_max: float = 20.0, track: float | None = 
         4,
         lb=[-track if track else -np.inf, -np.inf, -np.inf, -np.inf],
         ub=[track if track else np.inf, np.inf, np.inf, np.inf],
-        labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"],
+        labels=models.CARTPOLE_LABELS.states,
     )
-    u = ocp.control("u", 1, lb=-u_max, ub=u_max, scale=u_max, labels=["F [N]"])
+    u = ocp.control(
+        "u", 1, lb=-u_max, ub=u_max, scale=u_max, labels=models.CARTPOLE_LABELS.controls
+    )
     ocp.dynamics(models.cartpole(x, u))
     ocp.running_cost(u**2)
     ocp.initial_state([0, 0, 0, 0])
@@ -84,9 +86,11 @@ def cartpole_mpc(
         "x",
         4,
         guess=lambda t: [0.0, np.pi * min(t / T, 1.0), 0.0, 0.0],
-        labels=["p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"],
+        labels=models.CARTPOLE_LABELS.states,
     )
-    u = ocp.control("u", 1, lb=-u_max, ub=u_max, scale=u_max, guess=1.0, labels=["F [N]"])
+    u = ocp.control(
+        "u", 1, lb=-u_max, ub=u_max, scale=u_max, guess=1.0, labels=models.CARTPOLE_LABELS.controls
+    )
     ocp.dynamics(models.cartpole(x, u))
     p, th, pd, thd = x[0], x[1], x[2], x[3]
     ocp.running_cost(10 * (1 + ca.cos(th)) + p**2 + 0.1 * (pd**2 + thd**2) + 0.01 * u**2)
@@ -109,8 +113,8 @@ def cartpole_mpc(
 def min_time_double_integrator() -> OCP:
     """Minimum time rest to rest: x'' = u, |u| <= 1, (1, 0) -> (0, 0); T* = 2, switch at 1."""
     ocp = OCP("min_time_double_integrator")
-    x = ocp.state("x", 2)
-    u = ocp.control("u", 1, lb=-1, ub=1)
+    x = ocp.state(models.DOUBLE_INTEGRATOR_LABELS.states)
+    u = ocp.control(models.DOUBLE_INTEGRATOR_LABELS.controls, lb=-1, ub=1)
     ocp.dynamics(models.double_integrator(x, u))
     ocp.initial_state([1.0, 0.0])
     ocp.final_state([0.0, 0.0])
@@ -126,8 +130,8 @@ def bryson_denham(limit: float = 1 / 9) -> OCP:
     For l <= 1/6 the constraint is active on [3l, 1 - 3l] and J* = 4 / (9 l) (4 for l = 1/9).
     """
     ocp = OCP("bryson_denham")
-    x = ocp.state("x", 2, labels=["x [m]", "v [m/s]"])
-    u = ocp.control("u", 1, labels=["u [m/s^2]"])
+    x = ocp.state(models.DOUBLE_INTEGRATOR_LABELS.states)
+    u = ocp.control(models.DOUBLE_INTEGRATOR_LABELS.controls)
     ocp.dynamics(models.double_integrator(x, u))
     ocp.running_cost(0.5 * u**2)
     ocp.path_constraint(x[0], ub=limit, name="x <= l")
@@ -177,8 +181,15 @@ def quadrotor_point_to_point(T: float = 2.0, target=(1.0, 1.0, 1.0)) -> OCP:
     m, g = 0.027, 9.81
     uref = m * g / 4
     ocp = OCP("quadrotor_point_to_point")
-    x = ocp.state("x", 12, scale=[1, 1, 1, 1, 1, 1, 0.5, 0.5, 0.5, 5, 5, 5])
-    u = ocp.control("f", 4, lb=0.0, ub=0.15, scale=0.05, guess=uref)
+    x = ocp.state(
+        "x",
+        12,
+        scale=[1, 1, 1, 1, 1, 1, 0.5, 0.5, 0.5, 5, 5, 5],
+        labels=models.QUADROTOR_LABELS.states,
+    )
+    u = ocp.control(
+        "f", 4, lb=0.0, ub=0.15, scale=0.05, guess=uref, labels=models.QUADROTOR_LABELS.controls
+    )
     ocp.dynamics(models.quadrotor(x, u, m=m, g=g))
     du = u - uref
     ocp.running_cost(1000 * ca.dot(du, du) + 0.1 * ca.dot(x[9:12], x[9:12]))
@@ -227,9 +238,9 @@ def car_circle(
     P = Q (a stage cost at the nodes, exactly as benchmarks/PROBLEMS.md states it)."""
     xr_fn, ur = circle_reference(R, V, L)
     ocp = OCP("car_circle")
-    x = ocp.state("x", 4, guess=xr_fn, labels=["px [m]", "py [m]", "psi [rad]", "v [m/s]"])
+    x = ocp.state("x", 4, guess=xr_fn, labels=models.BICYCLE_LABELS.states)
     u = ocp.control(
-        "u", 2, lb=[-3.0, -0.5], ub=[3.0, 0.5], guess=ur, labels=["a [m/s^2]", "delta [rad]"]
+        "u", 2, lb=[-3.0, -0.5], ub=[3.0, 0.5], guess=ur, labels=models.BICYCLE_LABELS.controls
     )
     xr = ocp.reference("xr", xr_fn)
     ocp.dynamics(models.bicycle(x, u, L=L))
@@ -262,8 +273,10 @@ def quadrotor_hover(N: int = 20, dt: float = 0.05, target=(1.0, 1.0, 1.0)) -> OC
     xref = np.r_[target, np.zeros(9)]
     Qd = np.diag([10.0] * 3 + [1.0] * 6 + [0.1] * 3)
     ocp = OCP("quadrotor_hover")
-    x = ocp.state("x", 12)
-    u = ocp.control("f", 4, lb=0.0, ub=0.15, scale=0.05, guess=uref)
+    x = ocp.state("x", 12, labels=models.QUADROTOR_LABELS.states)
+    u = ocp.control(
+        "f", 4, lb=0.0, ub=0.15, scale=0.05, guess=uref, labels=models.QUADROTOR_LABELS.controls
+    )
     ocp.dynamics(models.quadrotor(x, u, m=m, g=g))
     Q, Ru = ca.DM(Qd), ca.DM(1000.0 * np.eye(4))
     ocp.stage_cost(ca.bilin(Q, x - xref, x - xref) + ca.bilin(Ru, u - uref, u - uref))

@@ -2,12 +2,23 @@
 
 Each model is a plain function of CasADi expressions (SX, MX or DM) with its physical
 parameters as named keyword arguments in SI units, so it can be used symbolically in an
-``OCP``, numerically for simulation, or linearised for LQR.
+``OCP``, numerically for simulation, or linearised for LQR. Each model's '*_LABELS' names the
+components of its state and control with their units, in the order of its equations, for
+'OCP.state' and 'OCP.control': ocp.state(CARTPOLE_LABELS.states).
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import casadi as ca
+
+
+class Labels(NamedTuple):
+    """Component names with units ('p [m]') of a model's state and control."""
+
+    states: tuple[str, ...]
+    controls: tuple[str, ...]
 
 
 def _vec(x, n: int, what: str):
@@ -16,6 +27,9 @@ def _vec(x, n: int, what: str):
     if x.shape[0] != n:
         raise ValueError(f"{what} must have {n} entries, got shape {x.shape}")
     return x
+
+
+DOUBLE_INTEGRATOR_LABELS = Labels(("x [m]", "v [m/s]"), ("u [m/s^2]",))  # dim = 1
 
 
 def double_integrator(x, u, dim: int = 1):
@@ -27,6 +41,9 @@ def double_integrator(x, u, dim: int = 1):
     x = _vec(x, 2 * dim, "double_integrator state")
     u = _vec(u, dim, "double_integrator control")
     return ca.vertcat(x[dim:], u)
+
+
+CARTPOLE_LABELS = Labels(("p [m]", "theta [rad]", "p' [m/s]", "theta' [rad/s]"), ("F [N]",))
 
 
 def cartpole(x, u, M: float = 1.0, m: float = 0.1, l: float = 0.5, g: float = 9.81):
@@ -50,6 +67,9 @@ def cartpole(x, u, M: float = 1.0, m: float = 0.1, l: float = 0.5, g: float = 9.
     return ca.vertcat(pd, thd, pdd, thdd)
 
 
+BICYCLE_LABELS = Labels(("px [m]", "py [m]", "psi [rad]", "v [m/s]"), ("a [m/s^2]", "delta [rad]"))
+
+
 def bicycle(x, u, L: float = 0.33):
     """Kinematic bicycle about the rear axle (benchmarks/PROBLEMS.md P3).
 
@@ -63,6 +83,13 @@ def bicycle(x, u, L: float = 0.33):
     u = _vec(u, 2, "bicycle control")
     psi, v = x[2], x[3]
     return ca.vertcat(v * ca.cos(psi), v * ca.sin(psi), v * ca.tan(u[1]) / L, u[0])
+
+
+QUADROTOR_LABELS = Labels(
+    ("px [m]", "py [m]", "pz [m]", "vx [m/s]", "vy [m/s]", "vz [m/s]")
+    + ("phi [rad]", "theta [rad]", "psi [rad]", "p [rad/s]", "q [rad/s]", "r [rad/s]"),
+    ("f1 [N]", "f2 [N]", "f3 [N]", "f4 [N]"),
+)
 
 
 def quadrotor(

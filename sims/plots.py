@@ -43,24 +43,12 @@ from nmpc.mpc.plots import (
     split_unit,
 )
 from nmpc.mpc.trace import Trace
+from nmpc.ocp import models
 
-CAR_STATES = ["px [m]", "py [m]", "psi [rad]", "v [m/s]"]
-CAR_CONTROLS = ["a [m/s^2]", "delta [rad]"]
-DRONE_STATES = [
-    "px [m]",
-    "py [m]",
-    "pz [m]",
-    "vx [m/s]",
-    "vy [m/s]",
-    "vz [m/s]",
-    "phi [rad]",
-    "theta [rad]",
-    "psi [rad]",
-    "p [rad/s]",
-    "q [rad/s]",
-    "r [rad/s]",
-]
-DRONE_CONTROLS = ["f1 [N]", "f2 [N]", "f3 [N]", "f4 [N]"]
+CAR_STATES = list(models.BICYCLE_LABELS.states)
+CAR_CONTROLS = list(models.BICYCLE_LABELS.controls)
+DRONE_STATES = list(models.QUADROTOR_LABELS.states)
+DRONE_CONTROLS = list(models.QUADROTOR_LABELS.controls)
 
 #: kind -> (state layout, default state names, default control names, position dimension)
 KINDS: dict[str, tuple[str, list[str], list[str], int]] = {
