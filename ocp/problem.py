@@ -172,20 +172,64 @@ class OCP:
         kind.append(Variable(name, sym, lb_a, ub_a, sc, g, tuple(labels or ())))
         return sym
 
+    def _components(self, name, size, labels, prefix: str) -> tuple[str, int, list | None]:
+        """(name, size, labels) of a declaration whose name may be a list of component names.
+
+        A list names the components (its length is the size); the vector is then called
+        'prefix', or 'prefix1', 'prefix2', ... if that is taken.
+        """
+        if isinstance(name, str) or not isinstance(name, (list, tuple)):
+            return name, size, labels
+        if not name:
+            raise ValueError("a list of component names needs at least one name")
+        if not all(isinstance(n, str) and n for n in name):
+            raise TypeError(f"component names must be non-empty strings, got {name!r}")
+        if len(set(name)) != len(name):
+            raise ValueError(f"component names must be distinct, got {name!r}")
+        if labels is not None:
+            raise ValueError("give the component names as the name list or as labels=, not both")
+        if size not in (1, len(name)):
+            raise ValueError(f"{len(name)} component names for size {size}")
+        taken = {v.name for v in self.states + self.controls + self.parameters + self.references}
+        i = 0
+        while (var := f"{prefix}{i or ''}") in taken:
+            i += 1
+        return var, len(name), list(name)
+
     def state(
-        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None, labels=None
+        self,
+        name: str | Sequence[str],
+        size: int = 1,
+        lb=None,
+        ub=None,
+        scale=None,
+        guess=None,
+        labels=None,
     ) -> ca.SX:
         """Declare a state vector with simple bounds ``lb <= x <= ub`` and nominal ``scale``.
 
+        ``name`` is the vector's name, or the list of its component names, as in
+        ocp.state(["p [m]", "theta [rad]"]), which is ocp.state("x", 2, labels=[...]).
         ``guess`` is a constant or a function of time (for example the reference) that
-        transcriptions use as their initial guess; ``labels`` name the entries in plots.
+        transcriptions use as their initial guess; ``labels`` name the entries in plots,
+        summaries and CSV headers ('p [m]' gives the unit).
         """
+        name, size, labels = self._components(name, size, labels, "x")
         return self._declare(self.states, name, size, lb, ub, scale, guess, labels)
 
     def control(
-        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None, labels=None
+        self,
+        name: str | Sequence[str],
+        size: int = 1,
+        lb=None,
+        ub=None,
+        scale=None,
+        guess=None,
+        labels=None,
     ) -> ca.SX:
-        """Declare a control vector with simple bounds and nominal scale."""
+        """Declare a control vector with simple bounds and nominal scale; ``name`` and
+        ``labels`` as for 'state' (a list of component names makes a vector 'u')."""
+        name, size, labels = self._components(name, size, labels, "u")
         return self._declare(self.controls, name, size, lb, ub, scale, guess, labels)
 
     def parameter(self, name: str, size: int = 1, value: ArrayLike | None = None) -> ca.SX:
