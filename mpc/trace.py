@@ -9,6 +9,37 @@ from pathlib import Path
 import numpy as np
 
 
+class Summary(dict):
+    """The headline numbers of a 'Trace' (times in s); str() prints them aligned, in ms."""
+
+    def __str__(self) -> str:
+        def ms(key: str) -> str:
+            return f"{1e3 * self[key]:.3g} ms"
+
+        return _aligned(
+            [
+                ("steps", f"{self['steps']}"),
+                (
+                    "solve time",
+                    f"median {ms('solve_time_median')}, p95 {ms('solve_time_p95')}, "
+                    f"max {ms('solve_time_max')}",
+                ),
+                ("overhead", f"median {ms('overhead_median')} per step outside the solver"),
+                ("iterations", f"median {self['iterations_median']:.3g}"),
+                (
+                    "failures",
+                    f"{self['failed_steps']} failed, {self['fallback_steps']} fallback steps",
+                ),
+                ("violation", f"max {self['max_violation']:.3g}"),
+            ]
+        )
+
+
+def _aligned(rows: list[tuple[str, str]]) -> str:
+    """Rows of (label, text) with the texts in one column 12 characters in."""
+    return "\n".join(f"{label:<10}  {text}" for label, text in rows)
+
+
 @dataclass
 class Trace:
     """A closed loop of K steps. Arrays are (time, dimension).
@@ -64,20 +95,33 @@ class Trace:
             return 0.0
         return float(max(0.0, -np.min(self.margins)))
 
-    def summary(self) -> dict:
-        """Headline numbers: solve time median/p95/max, iterations, failures, violation."""
+    def summary(self) -> Summary:
+        """Headline numbers: solve time median/p95/max, iterations, failures, violation.
+
+        A dict of numbers in SI units (seconds); printed, aligned lines with units.
+        """
         st = self.solve_time
-        return {
-            "steps": self.steps,
-            "solve_time_median": float(np.median(st)) if st.size else float("nan"),
-            "solve_time_p95": float(np.percentile(st, 95)) if st.size else float("nan"),
-            "solve_time_max": float(np.max(st)) if st.size else float("nan"),
-            "overhead_median": float(np.median(self.overhead)) if st.size else float("nan"),
-            "iterations_median": float(np.median(self.iterations)) if st.size else float("nan"),
-            "failed_steps": int(np.sum(~self.success)),
-            "fallback_steps": int(np.sum(self.fallback)),
-            "max_violation": self.max_violation(),
-        }
+        return Summary(
+            steps=self.steps,
+            solve_time_median=float(np.median(st)) if st.size else float("nan"),
+            solve_time_p95=float(np.percentile(st, 95)) if st.size else float("nan"),
+            solve_time_max=float(np.max(st)) if st.size else float("nan"),
+            overhead_median=float(np.median(self.overhead)) if st.size else float("nan"),
+            iterations_median=float(np.median(self.iterations)) if st.size else float("nan"),
+            failed_steps=int(np.sum(~self.success)),
+            fallback_steps=int(np.sum(self.fallback)),
+            max_violation=self.max_violation(),
+        )
+
+    def __repr__(self) -> str:
+        nx, nu = np.shape(self.x)[-1], np.shape(self.u)[-1]
+        head = f"Trace over t = {self.t[0]:.4g} .. {self.t[-1]:.4g} s"
+        text = f"{head}, nx = {nx}, nu = {nu}\n{self.summary()}"
+        if self.ref is None:
+            return text
+        nr = self.ref.shape[1]
+        rmse = self.tracking_rmse(slice(0, nr))
+        return text + "\n" + _aligned([("tracking", f"RMSE {rmse:.3g} over states 0..{nr - 1}")])
 
     def save(self, path: str | Path) -> None:
         """Save to .npz (everything) or .csv (t, x, u, per-step statistics)."""

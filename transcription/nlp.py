@@ -91,6 +91,23 @@ class NLP:
     def ng(self) -> int:
         return self.g.shape[0]
 
+    def __repr__(self) -> str:
+        kinds: dict[str, int] = {}
+        for s in self.w_slots:
+            kinds[s.kind] = kinds.get(s.kind, 0) + s.index.size
+        blocks = ", ".join(f"{n} {k}" for k, n in kinds.items())
+        eq = int(np.sum(self.lbg == self.ubg))
+        layout = ", ".join(k for k, sl in self.param_slices.items() if sl.stop > sl.start)
+        return "\n".join(
+            [
+                f"NLP of {getattr(self.prob, 'name', '?')!r} by {self.method!r}",
+                f"variables    {self.nw} ({blocks})",
+                f"constraints  {self.ng} ({eq} equalities, {self.ng - eq} inequalities)",
+                f"parameters   {self.p.shape[0]} ({layout})",
+                f"stages       {len(self.stages)}",
+            ]
+        )
+
 
 class NLPBuilder:
     """Collects variables and constraints stage by stage."""

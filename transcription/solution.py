@@ -8,8 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from nmpc.ocp.labels import component_groups, group_label, split_unit
+
 from .ipopt import SolveResult, constraint_violation
 from .nlp import NLP
+
+#: resolution (dots per inch) of the files 'Solution.plot' writes
+DPI = 110
 
 
 @dataclass
@@ -99,21 +104,38 @@ class Solution:
         out = np.stack([np.interp(ts, self.t_fine, xf[:, i]) for i in range(xf.shape[1])], axis=1)
         return out[0] if np.ndim(t) == 0 else out
 
-    def summary(self) -> str:
-        """A one-screen summary."""
+    def _rows(self) -> list[tuple[str, str]]:
+        """(label, text) of the headline numbers, with units."""
         flag = "success" if self.success else "FAILED"
-        lines = [
-            f"method      {self.method}",
-            f"status      {self.status} ({flag})",
-            f"objective   {self.objective:.6g}",
-            f"final time  {self.T:.6g} s",
-            f"iterations  {self.iterations}",
-            f"build time  {self.build_time * 1e3:.1f} ms",
-            f"solve time  {self.solve_time * 1e3:.1f} ms",
-            f"max constraint violation {self.constraint_violation:.2e}",
-            "final state " + np.array2string(self.x[-1], precision=4, suppress_small=True),
+        nlp = self.nlp
+        return [
+            ("status", f"{self.status} ({flag}), {self.iterations} iterations"),
+            ("objective", f"{self.objective:.6g}"),
+            ("horizon", f"T = {self.T:.4g} s, N = {len(self.t) - 1} intervals"),
+            (
+                "sizes",
+                f"nx = {self.x.shape[1]}, nu = {self.u.shape[1]}; "
+                f"NLP of {nlp.nw} variables, {nlp.ng} constraints",
+            ),
+            ("times", f"build {_ms(self.build_time)}, solve {_ms(self.solve_time)}"),
+            ("violation", f"{self.constraint_violation:.2g} (largest, in the NLP's scaling)"),
         ]
-        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        rows = [("method", self.method), *self._rows()]
+        return f"Solution of {self.nlp.prob.name!r}\n" + _aligned(rows)
+
+    def summary(self) -> str:
+        """Aligned lines with units: method, status, objective, sizes, times, final state."""
+        items = [_value_with_unit(n, v) for n, v in zip(self.state_names, self.x[-1], strict=True)]
+        lines = [""]
+        for item in items:
+            if lines[-1] and len(lines[-1]) + len(item) > 70:
+                lines.append("")
+            lines[-1] += (", " if lines[-1] else "") + item
+        lines = [line + "," for line in lines[:-1]] + lines[-1:]
+        rows = [("method", self.method), *self._rows(), ("final state", lines[0])]
+        return _aligned(rows + [("", line) for line in lines[1:]])
 
     def save(self, path: str | Path) -> None:
         """Write the trajectories and the summary: ``.npz`` (arrays) or ``.json``."""
@@ -146,7 +168,13 @@ class Solution:
             raise ValueError(f"a solution is saved as .npz or .json, got {str(path)!r}")
 
     def plot(self, path: str | None = None, title: str | None = None):
-        """States and controls with their bounds; saved to ``path`` if given (no display)."""
+        """States and controls against their bounds in a compact grid; saved to 'path' if given.
+
+        Components are drawn by name; with more than six of them, runs that share a unit
+        ('px [m]', 'py [m]', ...) share a panel (up to 3 states or 4 controls), so the
+        quadrotor's 16 components fill 5 panels in 2 columns. Lines are the backend's dense
+        trajectory, dots the nodes, dashed lines the bounds.
+        """
         import matplotlib
 
         if path is not None:
@@ -155,26 +183,46 @@ class Solution:
 
         pr = self.nlp.prob
         nx, nu = self.x.shape[1], self.u.shape[1]
-        fig, axes = plt.subplots(nx + nu, 1, figsize=(7, 1.6 * (nx + nu) + 0.8), sharex=True)
-        axes = np.atleast_1d(axes)
-        for i in range(nx):
-            ax = axes[i]
-            ax.plot(self.t_fine, self.x_fine[:, i], "-", lw=1.2)
-            ax.plot(self.t, self.x[:, i], ".", ms=3)
-            _bounds(ax, pr.x_lb[i], pr.x_ub[i])
-            ax.set_ylabel(self.state_names[i])
+        grouped = nx + nu > 6
+        panels = [("x", g) for g in component_groups(self.state_names, grouped, 3)]
+        panels += [("u", g) for g in component_groups(self.control_names, grouped, 4)]
+        ncols = 1 if len(panels) <= 3 else 2
+        nrows = -(-len(panels) // ncols)
+        fig, axes = plt.subplots(
+            nrows,
+            ncols,
+            figsize=(7 if ncols == 1 else 11, 0.7 + 1.9 * nrows),
+            sharex=True,
+            squeeze=False,
+            layout="constrained",
+        )
         tc = np.linspace(self.t[0], self.t[-1], 20 * len(self.t))
         uc = self.control(tc).reshape(len(tc), nu)
-        for i in range(nu):
-            ax = axes[nx + i]
-            ax.plot(tc, uc[:, i], "-", lw=1.2, color="C3")
-            _bounds(ax, pr.u_lb[i], pr.u_ub[i])
-            ax.set_ylabel(self.control_names[i])
-        axes[-1].set_xlabel("t [s]")
-        fig.suptitle(title or f"{pr.name}: {self.method}, J = {self.objective:.4g}", fontsize=9)
-        fig.tight_layout()
+        for ax, (kind, idx) in zip(axes.ravel(), panels, strict=False):
+            names = self.state_names if kind == "x" else self.control_names
+            lb, ub = (pr.x_lb, pr.x_ub) if kind == "x" else (pr.u_lb, pr.u_ub)
+            for j, i in enumerate(idx):
+                color = f"C{j}" if len(idx) > 1 else ("C0" if kind == "x" else "C3")
+                label = split_unit(names[i])[0]
+                if kind == "x":
+                    ax.plot(self.t_fine, self.x_fine[:, i], "-", lw=1.2, color=color, label=label)
+                    ax.plot(self.t, self.x[:, i], ".", ms=3, color=color)
+                else:
+                    ax.plot(tc, uc[:, i], "-", lw=1.2, color=color, label=label)
+                _bounds(ax, lb[i], ub[i])
+            ax.set_ylabel(group_label([names[i] for i in idx]))
+            if len(idx) > 1:
+                ax.legend(fontsize=7, ncols=len(idx), loc="best")
+            ax.grid(True, alpha=0.3)
+        for ax in axes.ravel()[len(panels) :]:
+            ax.set_visible(False)
+        for col in range(ncols):
+            last = max(r for r in range(nrows) if r * ncols + col < len(panels))
+            axes[last, col].set_xlabel("t [s]")
+            axes[last, col].xaxis.set_tick_params(labelbottom=True)
+        fig.suptitle(title or f"{pr.name}: {self.method}, J = {self.objective:.4g}", fontsize=10)
         if path is not None:
-            fig.savefig(path, dpi=110)
+            fig.savefig(path, dpi=DPI)
             plt.close(fig)
         return fig
 
@@ -183,3 +231,20 @@ def _bounds(ax, lo: float, hi: float) -> None:
     for b in (lo, hi):
         if np.isfinite(b):
             ax.axhline(b, color="k", ls="--", lw=0.7, alpha=0.6)
+
+
+def _ms(seconds: float) -> str:
+    """A duration in milliseconds, 3 significant digits."""
+    return f"{seconds * 1e3:.3g} ms"
+
+
+def _value_with_unit(name: str, value: float) -> str:
+    """'theta = 3.142 rad' for the component 'theta [rad]' (|value| < 1e-10 shows as 0)."""
+    base, unit = split_unit(name)
+    return f"{base} = {value if abs(value) >= 1e-10 else 0.0:.4g}" + (f" {unit}" if unit else "")
+
+
+def _aligned(rows: list[tuple[str, str]]) -> str:
+    """Rows of (label, text) with the texts in one column."""
+    width = max(len(label) for label, _ in rows)
+    return "\n".join(f"{label:<{width}}  {text}" for label, text in rows)
