@@ -20,3 +20,6 @@ def _egl_available() -> bool:
 
 if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and _egl_available():
     os.environ["MUJOCO_GL"] = "egl"
+
+#: the modules of nmpc.sims; import them by name (importing them imports MuJoCo)
+__all__ = ["cli", "plants", "plots", "render", "runner", "scenarios"]
