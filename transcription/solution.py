@@ -107,9 +107,10 @@ class Solution:
     def _rows(self) -> list[tuple[str, str]]:
         """(label, text) of the headline numbers, with units."""
         flag = "success" if self.success else "FAILED"
+        plural = "" if self.iterations == 1 else "s"
         nlp = self.nlp
         return [
-            ("status", f"{self.status} ({flag}), {self.iterations} iterations"),
+            ("status", f"{self.status} ({flag}), {self.iterations} iteration{plural}"),
             ("objective", f"{self.objective:.6g}"),
             ("horizon", f"T = {self.T:.4g} s, N = {len(self.t) - 1} intervals"),
             (
