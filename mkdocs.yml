@@ -52,6 +52,7 @@ plugins:
             show_symbol_type_heading: true
             show_signature_annotations: false
             separate_signature: true
+            show_labels: false
 nav:
   - Home: index.md
   - Getting started: getting-started.md
