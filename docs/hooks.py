@@ -105,7 +105,7 @@ def run_example(path: Path, folder: Path) -> tuple[bytes, str]:
     set), or those found there (a run of the tests leaves NAME.png and NAME.txt)."""
     figure, output = folder / f"{path.stem}.png", folder / f"{path.stem}.txt"
     if not (figure.is_file() and output.is_file()):
-        cmd = [sys.executable, str(path), "--out", str(figure)]
+        cmd = [sys.executable, str(path), "--out", figure.name]  # prints "wrote NAME.png"
         cmd += ["--quick"] if os.environ.get("NMPC_DOCS_QUICK") else []
         done = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, timeout=900)
         if done.returncode != 0 or not figure.is_file():
@@ -127,7 +127,9 @@ def gallery(config, files, folder: Path) -> None:
         files.append(File.generated(config, f"gallery/{name}.png", content=figure))
         page = [f"# {title}", "", body, "", f"![{title}]({name}.png)", ""]
         page += [f"`python examples/{script.name}` prints", "", "```text", output.rstrip()]
-        page += ["```", "", "The script:", "", "```python", script.read_text().rstrip(), "```", ""]
+        code = script.read_text().split('"""', 2)[2].strip()  # the docstring is the text above
+        page += ["```", "", "The script (its docstring is the text above):", "", "```python"]
+        page += [code, "```", ""]
         files.append(File.generated(config, f"gallery/{name}.md", content="\n".join(page)))
         cards += [f"-   [![{title}]({name}.png)]({name}.md)", "", f"    [{title}]({name}.md)", ""]
     cards += ["</div>", ""]

@@ -33,12 +33,12 @@ def _tmpdir(prefix: str) -> Path:
 @functools.cache
 def example_runs() -> tuple[Path, dict[str, subprocess.CompletedProcess]]:
     """(folder, runs): each example run as 'python examples/NAME.py --quick --out NAME.png' in
-    folder, which then holds NAME.png and NAME.txt (what it printed)."""
+    folder, which then holds NAME.png and NAME.txt (what it printed), as the docs hook would."""
     folder = _tmpdir("nmpc-examples-")
     runs = {}
     for script in EXAMPLES:
         figure = folder / f"{script.stem}.png"
-        cmd = [sys.executable, str(script), "--quick", "--out", str(figure)]
+        cmd = [sys.executable, str(script), "--quick", "--out", figure.name]
         runs[script.stem] = done = subprocess.run(
             cmd, cwd=folder, capture_output=True, text=True, timeout=600
         )

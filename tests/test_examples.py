@@ -37,7 +37,7 @@ def test_an_example_runs_quick_and_writes_its_figure(name):
     image = iio3.imread(folder / f"{name}.png")
     assert image.shape[0] >= 300 and image.shape[1] >= 400
     assert image[..., :3].std() > 10  # not a blank canvas
-    assert f"wrote {folder / name}.png" in run.stdout
+    assert f"wrote {name}.png" in run.stdout
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=NAMES)
