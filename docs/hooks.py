@@ -44,7 +44,7 @@ def packages() -> dict[str, str]:
     return setup["package-dir"]
 
 
-def on_config(config):
+def lay_out() -> None:
     """Lay the sources out under build/docs-src/nmpc: the namespace's own modules copied (griffe
     resolves links, and would then look for the subpackages beside the originals), each mapped
     subpackage a link to its folder."""
@@ -58,6 +58,16 @@ def on_config(config):
         link = TREE.joinpath(*package.split("."))
         if not link.is_symlink():
             link.symlink_to(ROOT / folder)
+
+
+# at import, when mkdocs loads the config: mkdocstrings reads its 'paths' before any hook's
+# on_config runs, and drops a path that does not exist yet (a fresh clone has no build/)
+lay_out()
+
+
+def on_config(config):
+    """Refresh the layout (a module added since the import)."""
+    lay_out()
     return config
 
 
