@@ -87,6 +87,13 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
     x_guess = None
     if any(v.guess is not None for v in ocp.states):
         x_guess = _state_guess(ocp.states)
+    ms = ocp.measurements
+    y = _function(
+        "measurements",
+        [x, p],
+        ["x", "p"],
+        ca.vertcat(*[m.expr for m in ms]) if ms else ca.SX(0, 1),
+    )
     return CompiledOCP(
         name=ocp.name,
         nx=ocp.nx,
@@ -123,6 +130,9 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
         signals=[ocp.signals[v.name] for v in ocp.references],
         state_names=_element_names(ocp.states),
         control_names=_element_names(ocp.controls),
+        y=y,
+        y_std=stack([m.std for m in ms]) if ms else np.zeros(0),
+        measurement_names=[(m.name, m.size) for m in ms],
     )
 
 

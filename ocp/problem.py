@@ -57,6 +57,19 @@ class Constraint:
 
 
 @dataclass(frozen=True)
+class Measurement:
+    """A measured output y = h(x, p) with the standard deviation ``std`` of its noise."""
+
+    name: str
+    expr: ca.SX
+    std: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return self.expr.shape[0]
+
+
+@dataclass(frozen=True)
 class FreeTime:
     """A free final time T in [lb, ub] with an initial guess."""
 
@@ -143,6 +156,7 @@ class OCP:
         self.x0_parametric = False
         self.t0 = 0.0
         self.time: float | FreeTime | None = None
+        self.measurements: list[Measurement] = []
         self.meta: dict = {}
 
     # -- declarations -------------------------------------------------------------------
@@ -288,6 +302,23 @@ class OCP:
             raise ValueError(f"free time guess {g} outside its bounds [{lb}, {ub}]")
         self.time = FreeTime(float(lb), float(ub), g)
 
+    def measurement(self, name: str, h, std: ArrayLike = 1.0) -> None:
+        """Declare a measured output y = h(x, p) + v with noise v ~ N(0, diag(std^2)).
+
+        ``h`` is an expression of the states and parameters (for example a position, or a
+        parameter as a sensor offset); ``std`` is in the units of h, a scalar or one per entry.
+        Estimators select measurements by ``name``.
+        """
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"measurement name must be an identifier, got {name!r}")
+        if name in {m.name for m in self.measurements}:
+            raise ValueError(f"a measurement named {name!r} is already declared")
+        e = ca.vec(_as_expr(h, f"measurement {name}"))
+        sd = _as_vector(std, e.numel(), 1.0, f"measurement {name} std")
+        if not np.all(np.isfinite(sd) & (sd > 0)):
+            raise ValueError(f"measurement {name}: std must be positive and finite, got {sd}")
+        self.measurements.append(Measurement(name, e, sd))
+
     # -- stacked views -------------------------------------------------------------------
     @staticmethod
     def _stack(vs: list[Variable], attr: str) -> np.ndarray:
@@ -373,6 +404,10 @@ class CompiledOCP:
     signals: list[Signal]
     state_names: list[str] = field(default_factory=list)
     control_names: list[str] = field(default_factory=list)
+    #: y(x, p): the declared measurements stacked, their noise std and (name, size) in order
+    y: ca.Function | None = None
+    y_std: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    measurement_names: list[tuple[str, int]] = field(default_factory=list)
 
     @property
     def free_final_time(self) -> bool:
