@@ -45,6 +45,11 @@ class Controller(ABC):
         """Constraint margins (negative where violated) at (x, u, t); none by default."""
         return np.zeros(0)
 
+    def acting(self, u: np.ndarray, t: float, dt: float) -> np.ndarray:
+        """The command acting on the plant over [t, t + dt) once ``u`` is sent at t (what an
+        estimator's model is driven by): ``u`` itself unless the controller compensates a delay."""
+        return u
+
 
 class Feedback(Controller):
     """A state-feedback policy u = policy(x, t) as a controller (for example an HJB policy)."""
