@@ -31,6 +31,11 @@ class Plant(ABC):
         """The current (measured) state in the prediction model's coordinates."""
 
     @property
+    def true_state(self) -> np.ndarray:
+        """The noise-free state (by default the measured one: no measurement noise)."""
+        return self.state
+
+    @property
     @abstractmethod
     def t(self) -> float:
         """The current time in seconds."""

@@ -19,7 +19,10 @@ class Trace:
     per step: ``solve_time`` (solver wall time), ``step_time`` (the whole ``step`` call),
     ``iterations``, ``success``, ``fallback`` (the controller applied a fallback),
     ``status``, ``cost`` (the NLP objective); ``margins`` (K+1, nh): the constraint
-    margins ub - h and h - lb stacked, negative where violated.
+    margins ub - h and h - lb stacked, negative where violated. 'x_true': the plant's
+    noise-free states (K+1, nx); with an estimator, 'x_hat' and 'x_std': the estimates
+    z = [x; d] and their standard deviations (K+1, nz), 'estimate_time' per update (K+1);
+    'failure': why the run stopped early ('' if it did not).
     """
 
     t: np.ndarray
@@ -40,6 +43,11 @@ class Trace:
     control_names: list[str] = field(default_factory=list)
     u_lb: np.ndarray | None = None
     u_ub: np.ndarray | None = None
+    x_true: np.ndarray | None = None
+    x_hat: np.ndarray | None = None
+    x_std: np.ndarray | None = None
+    estimate_time: np.ndarray | None = None
+    failure: str = ""
 
     @property
     def steps(self) -> int:
@@ -50,13 +58,33 @@ class Trace:
         """Time per step spent outside the solver (Python, parameter set-up, shifting)."""
         return self.step_time - self.solve_time
 
-    def tracking_rmse(self, components: slice | list[int] | None = None) -> float:
-        """sqrt(mean ||x_i - ref_i||^2) over the run, on the given state components."""
+    def window(self, start: float = 0.0) -> np.ndarray:
+        """The samples at t >= start, or all of them if the run ended before 'start'."""
+        return self.t >= (start if start < self.t[-1] else self.t[0]) - 1e-9
+
+    def tracking_rmse(
+        self, components: slice | list[int] | None = None, start: float = 0.0
+    ) -> float:
+        """sqrt(mean ||x_i - ref_i||^2) over t_i >= start (see 'window') on the given state
+        components, of the true states where the plant reports them (else the measured)."""
         if self.ref is None:
             raise ValueError("this trace has no reference")
         idx = slice(None) if components is None else components
-        e = self.x[:, idx] - self.ref[:, idx]
-        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+        sel = self.window(start)
+        x = self.x if self.x_true is None else self.x_true
+        return _rmse(x[sel][:, idx] - self.ref[sel][:, idx])
+
+    def estimation_rmse(
+        self, components: slice | list[int] | None = None, start: float = 0.0
+    ) -> float:
+        """sqrt(mean ||xhat_i - x_i||^2) over t_i >= start of the estimated against the true
+        states, on the given state components."""
+        if self.x_hat is None or self.x_true is None:
+            raise ValueError("this trace has no state estimates")
+        idx = slice(None) if components is None else components
+        sel = self.window(start)
+        nx = self.x_true.shape[1]
+        return _rmse(self.x_hat[sel, :nx][:, idx] - self.x_true[sel][:, idx])
 
     def max_violation(self) -> float:
         """The largest constraint violation over the run (0 if none)."""
@@ -77,6 +105,7 @@ class Trace:
             "failed_steps": int(np.sum(~self.success)),
             "fallback_steps": int(np.sum(self.fallback)),
             "max_violation": self.max_violation(),
+            "failure": self.failure,
         }
 
     def save(self, path: str | Path) -> None:
@@ -120,6 +149,12 @@ class Trace:
         with np.load(path, allow_pickle=False) as data:
             kw = {k: data[k] for k in data.files}
         kw["status"] = [str(s) for s in kw["status"]]
+        kw["failure"] = str(kw.get("failure", ""))
         for k in ("state_names", "control_names"):
             kw[k] = [str(s) for s in kw.get(k, [])]
         return cls(**kw)
+
+
+def _rmse(e: np.ndarray) -> float:
+    """sqrt(mean over rows of the squared row norms)."""
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
