@@ -221,6 +221,9 @@ class MujocoPlant(Plant):
             raise ValueError(f"friction_scale must be positive, got {scale}")
         self.model.body_mass[self.body_id] = mass
         self.model.geom_friction[:] = self._nominal_friction * scale
+        # the inertia MuJoCo derives from the masses at compile time (without this the payload
+        # weighs but does not add inertia); a scratch MjData leaves the running state alone
+        mujoco.mj_setConst(self.model, mujoco.MjData(self.model))
         self.data.xfrc_applied[self.body_id, :3] = wind
         self._disturbance = disturbance
 
