@@ -145,7 +145,9 @@ def _sim_parser(sub) -> None:
         f"Scenarios: {names}.",
         "  nmpc sim drone --scenario figure8 --method collocation -N 20 --plot d.png "
         "--video d.mp4\n"
-        "  nmpc sim car --scenario circle --noise 0.01 --delay 1 --out car.npz",
+        "  nmpc sim car --scenario circle --noise position=0.01 --delay 1 --out car.npz\n"
+        "  nmpc sim drone --estimator mhe --measure position,attitude --noise position=0.002 "
+        "--noise attitude=0.01 --delay 1",
     )
     p.add_argument("vehicle", choices=sorted(SCENARIO_NAMES))
     p.add_argument(
@@ -173,9 +175,39 @@ def _sim_parser(sub) -> None:
     _alias(p, "--trace", "--out", "out", metavar="FILE")
     _alias(p, "--no-progress", "-q/--quiet", "quiet", nargs=0, const=True)
     p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    e = p.add_argument_group("state estimation")
+    e.add_argument(
+        "--estimator",
+        default="ekf",
+        metavar="none|ekf|mhe",
+        help="estimator of the state and the disturbances between the sensors and the "
+        "controller (offset-free MPC): none (the controller sees the measured state), ekf, or "
+        "mhe, optionally with options such as mhe:window=20",
+    )
+    _alias(p, "--no-estimate", "--estimator none", "estimator", nargs=0, const="none")
+    e.add_argument(
+        "--measure",
+        action="append",
+        metavar="NAME",
+        help="a measured quantity of the scenario, e.g. position, attitude, heading (repeatable "
+        "or comma-separated; default: all of them, the full state)",
+    )
     g = p.add_argument_group("deliberate model mismatch")
-    g.add_argument("--noise", type=float, default=0.0, help="measurement noise std on each state")
-    g.add_argument("--delay", type=int, default=0, help="actuation delay in control periods")
+    g.add_argument(
+        "--noise",
+        action="append",
+        type=_noise,
+        metavar="NAME=STD",
+        help="measurement noise std of a measured quantity in its own units, e.g. "
+        "position=0.002 (m) or attitude=0.01 (rad) (repeatable); a bare STD (deprecated) is "
+        "the std on every state",
+    )
+    g.add_argument(
+        "--delay",
+        type=int,
+        default=0,
+        help="actuation delay in control periods (the controller compensates it)",
+    )
     g.add_argument(
         "--wind",
         type=float,
@@ -186,12 +218,27 @@ def _sim_parser(sub) -> None:
     )
     g.add_argument("--payload", type=float, default=0.0, help="mass added to the body (kg)")
     g.add_argument("--friction", type=float, default=1.0, help="factor on all friction")
-    g.add_argument(
-        "--no-estimate",
-        action="store_true",
-        help="plain MPC without the online disturbance estimate",
-    )
     p.set_defaults(func=_run_sim)
+
+
+def _noise(text: str) -> tuple[str | None, float]:
+    """'position=0.002' -> ('position', 0.002); a bare '0.01' -> (None, 0.01), deprecated."""
+    name, eq, value = text.rpartition("=")
+    try:
+        std = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=STD or STD, got {text!r}") from None
+    if not std >= 0:
+        raise argparse.ArgumentTypeError(f"a noise std must be >= 0, got {text!r}")
+    if not eq:
+        warnings.warn(
+            "--noise STD (one std for every state, in mixed units) is deprecated and will be "
+            "removed in the next release; use --noise NAME=STD per measured quantity",
+            FutureWarning,
+            stacklevel=2,
+        )
+        return None, std
+    return name.strip(), std
 
 
 def _bench_parser(sub) -> None:

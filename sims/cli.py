@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from nmpc.mpc.estimation import block_slices
 from nmpc.transcription.base import parse_options
 
 if TYPE_CHECKING:
@@ -33,8 +34,13 @@ def _check_paths(args: argparse.Namespace) -> None:
 
 def _mismatch_text(m: Mismatch) -> str:
     """The ``Mismatch`` options that differ from their defaults."""
+    if isinstance(m.noise, dict):
+        noise = ", ".join(f"{k} {v:g}" for k, v in m.noise.items())
+        noise = f"noise std {noise}" if m.noise else ""
+    else:
+        noise = f"noise std {m.noise:g} on every state" if m.noise else ""
     parts = [
-        f"noise std {m.noise:g}" if m.noise else "",
+        noise,
         f"delay {m.delay} steps" if m.delay else "",
         f"wind {tuple(m.wind)} N" if any(m.wind) else "",
         f"payload {m.payload:g} kg" if m.payload else "",
@@ -43,27 +49,61 @@ def _mismatch_text(m: Mismatch) -> str:
     return ", ".join(p for p in parts if p) or "none added"
 
 
-def print_summary(res: Run, method: str, mismatch: Mismatch, estimate: bool) -> None:
-    """Print the headline numbers of a ``sims.runner.Run`` (tracking, constraints, solver,
-    model error, outcome)."""
+def _estimator_rows(res: Run) -> list[tuple[str, str]]:
+    """What the estimator measured, how well it estimated, and its final disturbances."""
     import numpy as np
 
+    est, tr, scn = res.estimator, res.trace, res.scenario
+    if est is None:
+        return [("estimator", "none: the controller sees the measured state")]
+    m = est.model
+    sensors = ", ".join(
+        f"{name} (std " + np.array2string(m.r[s], precision=3, separator=" ") + ")"
+        for name, s in block_slices(m.y_names).items()
+    )
+    ms = 1e3 * np.median(tr.estimate_time)
+    dist = m.parameters(tr.x_hat[-1])
+    return [
+        ("estimator", f"{est.name.upper()} measuring {sensors}; {ms:.1f} ms per update"),
+        (
+            "estimation",
+            f"position RMSE {res.estimation_rmse() * 1e3:.3g} mm, velocity RMSE "
+            f"{res.estimation_rmse(scn.velocity):.3g} m/s over t >= {res.window:g} s "
+            "(estimate against the true plant state)",
+        ),
+        (
+            "disturbance",
+            "final estimate "
+            + ", ".join(
+                f"{k} = " + np.array2string(v, precision=3, suppress_small=True)
+                for k, v in dist.items()
+            )
+            + f" (d on the derivatives of states {scn.disturbed})",
+        ),
+    ]
+
+
+def print_summary(res: Run, method: str, mismatch: Mismatch) -> None:
+    """Print the headline numbers of a ``sims.runner.Run`` (tracking, estimation, constraints,
+    solver, model error, outcome, failure)."""
     from .runner import prediction_error
 
     scn, tr = res.scenario, res.trace
     s = tr.summary()
-    ctrl = getattr(res.controller, "mpc", res.controller)
+    ctrl = res.controller
+    mpc = getattr(ctrl, "controller", ctrl)
     dt = float(tr.t[1] - tr.t[0])
     pe = prediction_error(res)
     unit = 1e3 if res.rmse() < 0.1 else 1.0
     u = "mm" if unit == 1e3 else "m"
+    delay = getattr(ctrl, "delay", 0)
     rows = [
         ("scenario", f"{scn.vehicle} {scn.name}: {scn.description}"),
         (
             "controller",
-            f"{method}, N = {ctrl.method.N}, dt = {dt:g} s ({1 / dt:.0f} Hz), "
-            f"horizon {ctrl.T:.2f} s, "
-            + ("offset-free (online disturbance estimate)" if estimate else "plain"),
+            f"{method}, N = {mpc.method.N}, dt = {dt:g} s ({1 / dt:.0f} Hz), "
+            f"horizon {mpc.T:.2f} s"
+            + (f", compensating a {delay}-period actuation delay" if delay else ""),
         ),
         (
             "plant",
@@ -79,6 +119,7 @@ def print_summary(res: Run, method: str, mismatch: Mismatch, estimate: bool) -> 
             f"position RMSE {res.rmse() * unit:.3g} {u} over t >= {res.window:g} s "
             "(true plant state against the reference)",
         ),
+        *_estimator_rows(res),
         (
             "constraints",
             f"max violation {s['max_violation']:.3g} (path constraints and bounds "
@@ -98,35 +139,49 @@ def print_summary(res: Run, method: str, mismatch: Mismatch, estimate: bool) -> 
             f"{pe['position_max'] * 1e3:.2f} mm ({pe['windows']} windows)",
         ),
     ]
-    if estimate:
-        d = res.controller.d
-        pd = prediction_error(res, d=d)
-        rows.append(
-            (
-                "disturbance",
-                "final estimate d = "
-                + np.array2string(d, precision=3, suppress_small=True)
-                + f" on the derivatives of states {scn.disturbed}; model with it: position "
-                f"median {pd['position_median'] * 1e3:.2f} mm, max "
-                f"{pd['position_max'] * 1e3:.2f} mm",
-            )
-        )
     rows += [("outcome", f"{k}: {v:.4g}") for k, v in res.outcome.items()]
+    if tr.failure:
+        rows.append(("FAILED", tr.failure))
     for key, text in rows:
         print(f"{key:12s}{text}")
 
 
+def _noise(items: list[tuple[str | None, float]] | None) -> float | dict:
+    """--noise values as a Mismatch's noise: {name: std}, or one bare std for every state."""
+    items = items or []
+    bare = [std for name, std in items if name is None]
+    if bare and len(items) > 1:
+        raise ValueError("--noise: give NAME=STD per measured quantity, or one bare STD")
+    return bare[0] if bare else dict(items)
+
+
+def _measure(items: list[str] | None) -> list[str] | None:
+    """--measure values (repeatable, comma-separated) as a list of names, None for all."""
+    if not items:
+        return None
+    return [n.strip() for item in items for n in item.split(",") if n.strip()]
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
-    """Run ``nmpc sim``: build the scenario, close the loop, print the summary, write files."""
+    """Run ``nmpc sim``: build the scenario, close the loop, print the summary, write files;
+    the exit status is 1 when the run failed (a crash), else 0."""
     _check_paths(args)
     from .plots import summary_figure
     from .render import try_make_recorder
-    from .runner import run, video_callback
+    from .runner import ESTIMATOR_NAMES, run, video_callback
     from .scenarios import DEFAULT_SCENARIO, Mismatch, build
 
+    estimator = None if args.estimator == "none" else args.estimator
+    if estimator is not None and estimator.partition(":")[0] not in ESTIMATOR_NAMES:
+        raise ValueError(
+            f"--estimator must be none or one of {list(ESTIMATOR_NAMES)}, got {args.estimator!r}"
+        )
+    measure = _measure(args.measure)
+    if estimator is None and measure is not None:
+        raise ValueError("--measure needs an estimator: --estimator ekf or mhe")
     name = args.scenario or DEFAULT_SCENARIO[args.vehicle]
     mismatch = Mismatch(
-        args.noise, args.delay, tuple(args.wind), args.payload, args.friction, args.seed
+        _noise(args.noise), args.delay, tuple(args.wind), args.payload, args.friction, args.seed
     )
     scn = build(args.vehicle, name, mismatch)
     dt = args.dt or scn.dt
@@ -152,7 +207,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
             args.intervals,
             dt,
             args.duration,
-            estimate=not args.no_estimate,
+            estimator=estimator,
+            measure=measure,
             progress=not args.quiet,
             options=parse_options(args.solver_option),
             verbose=args.verbose,
@@ -161,7 +217,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     finally:
         if recorder is not None:
             recorder.close()
-    print_summary(res, args.method, mismatch, not args.no_estimate)
+    print_summary(res, args.method, mismatch)
     if args.video:
         if recorder is None:
             print(f"{'video':12s}not written: {why}")
@@ -176,10 +232,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
             args.vehicle,
             args.plot,
             title=f"{args.vehicle} {name}, {args.method}: {scn.description}",
+            window=res.window,
             **scn.scenery,
         )
         print(f"{'plot':12s}{Path(args.plot).resolve()}")
     if args.out:
         res.trace.save(args.out)
         print(f"{'trace':12s}{Path(args.out).resolve()}")
-    return 0
+    return 1 if res.trace.failure else 0

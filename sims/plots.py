@@ -115,6 +115,7 @@ def _prepared(trace: Trace, kind: str, what: str) -> Trace:
 
     return dataclasses.replace(
         trace,
+        x=trace.x if trace.x_true is None else trace.x_true,  # draw where the vehicle really was
         state_names=named(trace.state_names, states),
         control_names=named(trace.control_names, controls),
     )
@@ -382,25 +383,42 @@ def _draw_3d(
     ax.legend(handles=[*handles, *lines], loc="upper left", fontsize=8, framealpha=0.85)
 
 
-def _draw_error(ax: Axes, trace: Trace, d: int) -> None:
-    """Position tracking error norm over time, or the speed if there is no reference path."""
+def _draw_error(ax: Axes, trace: Trace, d: int, window: float) -> None:
+    """Position tracking error norm over time with its RMSE over t >= window (the trace's
+    'tracking_rmse', as the run's summary), the estimation error if the trace has estimates,
+    or the speed if there is no reference path."""
     ref = _ref_positions(trace, d)
     if ref is None:
         speed = trace.x[:, 3] if d == 2 else np.linalg.norm(trace.x[:, 3:6], axis=1)
         ax.plot(trace.t, speed, color="C0", lw=1.4, label="speed (no reference path)")
         ax.set_ylabel("speed [m/s]")
     else:
+        comps = list(range(d))
+        start = trace.t[trace.window(window)][0]
         e = np.linalg.norm(trace.x[:, :d] - ref, axis=1)
-        rmse = float(np.sqrt(np.mean(e**2)))
+        rmse = trace.tracking_rmse(comps, window)
         ax.plot(
             trace.t,
             e,
             color="C3",
             lw=1.4,
-            label=f"‖p − p_ref‖  (RMSE {rmse:.3g} m, max {e.max():.3g} m)",
+            label=f"‖p − p_ref‖  (RMSE {rmse:.3g} m over t ≥ {start:g} s, max {e.max():.3g} m)",
         )
+        if trace.x_hat is not None:
+            est = np.linalg.norm(trace.x_hat[:, :d] - trace.x[:, :d], axis=1)
+            ax.plot(
+                trace.t,
+                est,
+                color="C2",
+                lw=1.0,
+                label=f"estimate ‖p̂ − p‖  (RMSE {trace.estimation_rmse(comps, window):.3g} m)",
+            )
+        if start > trace.t[0]:
+            ax.axvspan(trace.t[0], start, color="0.9", lw=0, label="outside the RMSE window")
         ax.set_ylabel("position error [m]")
         ax.set_ylim(bottom=0.0)
+    if trace.failure:
+        ax.axvline(trace.t[-1], color="k", lw=1.2, ls=":", label=trace.failure)
     ax.legend(loc="best", fontsize=7)
 
 
@@ -441,10 +459,16 @@ def plot_drone_3d(
 
 
 def summary_figure(
-    trace: Trace, kind: str, path: str | Path | None, title: str | None = None, **kw: object
+    trace: Trace,
+    kind: str,
+    path: str | Path | None,
+    title: str | None = None,
+    window: float = 0.0,
+    **kw: object,
 ) -> Figure:
     """One page: the top view (``kind="car"``) or 3-D view (``"drone"``) on the left; the
-    position error norm, the controls against their limits and the solve times on the right.
+    position error norm (its RMSE over t >= window), the controls against their limits and the
+    solve times on the right; the path drawn is the true one where the trace has it.
 
     ``kw`` goes to the view: ``track``, ``obstacles``, ``horizons`` for the car and
     ``obstacles``, ``gates``, ``horizons`` for the drone. Saved to ``path`` if given.
@@ -464,7 +488,7 @@ def summary_figure(
     view.set_title("3-D view" if d == 3 else "top view")
     first = fig.add_subplot(grid[0, 2])
     series = [first, *(fig.add_subplot(grid[i, 2], sharex=first) for i in range(1, rows))]
-    _draw_error(first, trace, d)
+    _draw_error(first, trace, d, window)
     for ax, idx in zip(series[1:-1], controls, strict=True):
         draw_controls(ax, trace, idx)
     draw_solve_time(series[-1], trace)
@@ -474,5 +498,6 @@ def summary_figure(
         if ax is not series[-1]:
             ax.tick_params(labelbottom=False)
     series[-1].set_xlabel("t [s]")
-    fig.suptitle(title or f"{kind}: {default_title(trace)}", fontsize=11)
+    title = title or f"{kind}: {default_title(trace)}"
+    fig.suptitle(title + (f"\n{trace.failure}" if trace.failure else ""), fontsize=11)
     return save(fig, path)

@@ -1,104 +1,40 @@
-"""Running a scenario: the controller, the closed loop, the metrics and the video frames.
+"""Running a scenario: the controller, the estimator, the closed loop, the metrics, the frames.
 
-``OffsetFreeMPC`` wraps an ``MPC`` whose OCP has the disturbance parameter ``d`` of
-``sims.scenarios``: before each solve it predicts the measured state from the previous one with
-the model (RK4), and integrates the prediction error of the disturbed states into ``d``
-(d += gain * error / dt), so a constant force, loss or slip is learned and compensated.
-``run`` resets the plant, runs ``mpc.closed_loop`` and records the true plant states;
-``prediction_error`` measures how far the nominal model (d = 0) drifts from MuJoCo over 1 s of
-the run's own controls.
+``make_controller`` builds the scenario's MPC, behind ``DelayCompensation`` when the plant has
+an actuation delay; ``make_estimator`` an EKF or an MHE of its OCP that measures the chosen
+quantities and estimates the disturbance parameter ``d`` as states (offset-free MPC: a constant
+force, loss or slip is learned and compensated). ``run`` resets the plant and the estimator,
+runs ``mpc.closed_loop`` until the end or the scenario's first failure, and records the true
+plant states; ``prediction_error`` measures how far the nominal model (d = 0) drifts from
+MuJoCo over 1 s of the controls that acted.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
-from nmpc.mpc import MPC, Controller, ModelPlant, StepInfo, Trace, closed_loop
+from nmpc.mpc import (
+    MPC,
+    Controller,
+    DelayCompensation,
+    Estimator,
+    ModelPlant,
+    Trace,
+    closed_loop,
+    get_estimator,
+)
+from nmpc.mpc.estimation import block_slices
 
 from .render import Overlay, Polyline, Recorder
-from .scenarios import Scenario
+from .scenarios import Scenario, measured_states
 
 _PLAN_RGBA = (1.0, 0.45, 0.05, 1.0)
-
-
-class OffsetFreeMPC(Controller):
-    """``mpc`` with an integral estimate of its OCP's disturbance parameter ``d``.
-
-    ``rows``: the state derivatives ``d`` is added to (``Scenario.disturbed``); ``gain``: the
-    fraction of the one-step prediction error (per second) added each step; ``limit``: bound on
-    |d|. The estimate is in ``last.extra["d"]``.
-    """
-
-    def __init__(
-        self, mpc: MPC, rows: list[int], gain: float = 0.1, limit: float = 1.0, substeps: int = 4
-    ) -> None:
-        self.mpc = mpc
-        self.rows = list(rows)
-        self.gain, self.limit = float(gain), float(limit)
-        self.nx, self.nu, self.dt = mpc.nx, mpc.nu, mpc.dt
-        prob = mpc.prob
-        x, u = ca.SX.sym("x", prob.nx), ca.SX.sym("u", prob.nu)
-        p, t, h = ca.SX.sym("p", prob.np_), ca.SX.sym("t"), ca.SX.sym("h")
-        r = ca.DM.zeros(prob.nr)
-
-        def f(xk, tk):
-            return prob.f(xk, u, p, tk, r)
-
-        xk, dh = x, h / substeps
-        for j in range(substeps):
-            tj = t + j * dh
-            k1 = f(xk, tj)
-            k2 = f(xk + dh / 2 * k1, tj + dh / 2)
-            k3 = f(xk + dh / 2 * k2, tj + dh / 2)
-            k4 = f(xk + dh * k3, tj + dh)
-            xk = xk + dh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._predict = ca.Function("predict", [x, u, p, t, h], [xk])
-        self._base = prob.parameter_vector(mpc.params)
-        self._d_slice = _parameter_slice(prob, "d")
-        self.reset()
-
-    @property
-    def prob(self):
-        """The compiled OCP (for the trace's names and limits)."""
-        return self.mpc.prob
-
-    def reset(self) -> None:
-        self.mpc.reset()
-        self.d = np.zeros(len(self.rows))
-        self._prev: tuple[np.ndarray, np.ndarray, float] | None = None
-        self.last = StepInfo()
-
-    def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
-        if self._prev is not None:
-            xp, up, tp = self._prev
-            p = self._base.copy()
-            p[self._d_slice] = self.d
-            pred = np.array(self._predict(xp, up, p, tp, t - tp)).ravel()
-            err = (np.asarray(x) - pred)[self.rows] / max(t - tp, 1e-9)
-            self.d = np.clip(self.d + self.gain * err, -self.limit, self.limit)
-        u = self.mpc.step(x, t, params={"d": self.d})
-        self._prev = (np.array(x, dtype=float), u, float(t))
-        self.last = self.mpc.last
-        self.last.extra["d"] = self.d.copy()
-        return u
-
-    def margins(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
-        return self.mpc.margins(x, u, t)
-
-
-def _parameter_slice(prob, name: str) -> slice:
-    """Where parameter ``name`` sits in the compiled OCP's parameter vector."""
-    start = 0
-    for n, size in prob.parameter_names:
-        if n == name:
-            return slice(start, start + size)
-        start += size
-    raise ValueError(f"the OCP has no parameter {name!r}")
+#: the estimators 'nmpc sim --estimator' offers besides none
+ESTIMATOR_NAMES = ("ekf", "mhe")
 
 
 def make_controller(
@@ -106,13 +42,14 @@ def make_controller(
     method: str = "multiple_shooting",
     N: int | None = None,
     dt: float | None = None,
-    estimate: bool = True,
     max_iter: int = 100,
     options: dict | None = None,
     verbose: bool = False,
+    delay: int | None = None,
 ) -> Controller:
     """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, Ipopt ``options``, at
-    most ``max_iter`` iterations per step), offset-free unless ``estimate`` is False."""
+    most ``max_iter`` iterations per step), compensating ``delay`` control periods of
+    actuation delay (default: the plant's)."""
     mpc = MPC(
         scn.ocp,
         method,
@@ -122,21 +59,65 @@ def make_controller(
         max_iter=max_iter,
         verbose=verbose,
     )
-    return OffsetFreeMPC(mpc, scn.disturbed, limit=scn.disturbance_limit) if estimate else mpc
+    delay = scn.plant.delay if delay is None else delay
+    if not delay:
+        return mpc
+    return DelayCompensation(mpc, mpc.prob, delay, u0=scn.plant.u_idle)
+
+
+def make_estimator(
+    scn: Scenario,
+    kind: str = "ekf",
+    measure: Sequence[str] | None = None,
+    dt: float | None = None,
+) -> Estimator:
+    """An estimator ('ekf', 'mhe' or a spec such as 'mhe:window=20') of the scenario's OCP:
+    it measures ``measure`` (default every declared measurement) with the plant's noise where
+    the plant has some (else the declared std) and estimates the scenario's disturbances within
+    their bounds; its tuning is the scenario's."""
+    prob = scn.ocp.compile()
+    names = [n for n, _ in prob.measurement_names] if measure is None else list(measure)
+    noise = np.asarray(scn.plant.noise_std, dtype=float)
+    std = {}
+    for name in names:
+        rows = noise[measured_states(prob, name)]
+        if np.any(rows > 0):
+            std[name] = np.where(
+                rows > 0, rows, prob.y_std[block_slices(prob.measurement_names)[name]]
+            )
+    options = dict(
+        measure=names,
+        disturbance=list(scn.disturbances),
+        process_std=scn.process_std,
+        disturbance_std=scn.disturbance_std,
+        measurement_std=std,
+        initial_std=scn.initial_std,
+        disturbance_bounds=scn.disturbance_bounds,
+    )
+    if kind.partition(":")[0] == "mhe":
+        options["dt"] = dt or scn.dt
+    return get_estimator(kind, prob, **options)
 
 
 @dataclass
 class Run:
-    """A finished run: the trace (measured states), the true plant states ``true_x``,
-    the controller, its build time and the wall time of the loop (s)."""
+    """A finished run: the trace (measured, true and estimated states), the controller and
+    the estimator (None for none), their build time and the wall time of the loop (s); the
+    controls that acted on the plant (delayed) and the scenario's outcome checks."""
 
     scenario: Scenario
     trace: Trace
-    true_x: np.ndarray
     controller: Controller
+    estimator: Estimator | None
     build_time: float
     wall_time: float
+    acted: np.ndarray
     outcome: dict = field(default_factory=dict)
+
+    @property
+    def true_x(self) -> np.ndarray:
+        """The true plant states (K+1, nx)."""
+        return self.trace.x_true
 
     @property
     def window(self) -> float:
@@ -145,10 +126,13 @@ class Run:
 
     def rmse(self) -> float:
         """Position RMSE (m) of the true states against the reference over t >= window."""
-        scn, tr = self.scenario, self.trace
-        sel = tr.t >= self.window - 1e-9
-        e = self.true_x[sel][:, scn.position] - tr.ref[sel][:, scn.position]
-        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+        return self.trace.tracking_rmse(self.scenario.position, self.window)
+
+    def estimation_rmse(self, components: list[int] | None = None) -> float:
+        """RMSE of the estimated against the true states (default the position) over t >=
+        window."""
+        comps = self.scenario.position if components is None else components
+        return self.trace.estimation_rmse(comps, self.window)
 
 
 def run(
@@ -157,42 +141,58 @@ def run(
     N: int | None = None,
     dt: float | None = None,
     duration: float | None = None,
-    estimate: bool = True,
+    estimator: str | None = "ekf",
+    measure: Sequence[str] | None = None,
     progress: bool = False,
     callback: Callable[[int, Scenario, Controller], None] | None = None,
     options: dict | None = None,
     verbose: bool = False,
 ) -> Run:
-    """Build the controller, reset the plant to ``scn.x0`` and run the closed loop.
+    """Build the controller and the estimator (``estimator`` a name or spec, None for the
+    plain loop on the measured state), reset the plant and the estimator to ``scn.x0`` and run
+    the closed loop until the end or the scenario's first failure (then ``trace.failure``
+    says what happened, for example 'crashed at t = 0.90 s: altitude 0.01 m').
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
     ``options`` are solver options of the controller, ``verbose`` prints the solver's output.
     """
+    dt = dt or scn.dt
     start = time.perf_counter()
-    ctrl = make_controller(scn, method, N, dt, estimate, options=options, verbose=verbose)
+    ctrl = make_controller(scn, method, N, dt, options=options, verbose=verbose)
+    est = None if estimator is None else make_estimator(scn, estimator, measure, dt)
+    if est is None and measure is not None:
+        raise ValueError("measuring only some quantities needs an estimator (ekf or mhe)")
     build_time = time.perf_counter() - start
     plant = scn.plant
     plant.reset(scn.x0)
-    true_x = [plant.true_state]
+    if est is not None:
+        est.reset(scn.x0, plant.t)
+    acted = []
 
     def on_step(i: int, _: object) -> None:
-        true_x.append(plant.true_state)
+        acted.append(plant.applied_control)
         if callback is not None:
             callback(i, scn, ctrl)
+
+    def failure(_: object) -> str | None:
+        found = scn.failure(plant.true_state)
+        return None if found is None else f"{found[0]} at t = {plant.t:.2f} s: {found[1]}"
 
     start = time.perf_counter()
     trace = closed_loop(
         ctrl,
         plant,
         duration=duration or scn.duration,
-        dt=dt or scn.dt,
+        dt=dt,
         reference=scn.reference,
         progress=progress,
         callback=on_step,
+        estimator=est,
+        failure=failure,
     )
     wall = time.perf_counter() - start
-    xs = np.array(true_x)
-    return Run(scn, trace, xs, ctrl, build_time, wall, scn.outcome(trace.t, xs))
+    outcome = scn.outcome(trace.t, trace.x_true)
+    return Run(scn, trace, ctrl, est, build_time, wall, np.array(acted), outcome)
 
 
 def prediction_error(
@@ -202,9 +202,9 @@ def prediction_error(
 
     From every ``stride``-th true state of the run, the model (RK4, 10 substeps per control
     period) with disturbance ``d`` (default 0: the nominal model) is driven open loop by the
-    controls the run applied, and compared with the true plant state ``horizon`` later (or at
-    the end of a shorter run). Returns the horizon used, the median and max position error (m)
-    and the max error of every state over those windows.
+    controls that acted on the plant (after its delay), and compared with the true plant state
+    ``horizon`` later (or at the end of a shorter run). Returns the horizon used, the median
+    and max position error (m) and the max error of every state over those windows.
     """
     scn, tr = run.scenario, run.trace
     dt = float(tr.t[1] - tr.t[0])
@@ -216,7 +216,7 @@ def prediction_error(
     for i in starts:
         model.reset(run.true_x[i], tr.t[i])
         for k in range(H):
-            model.apply(tr.u[i + k], dt)
+            model.apply(run.acted[i + k], dt)
         err = model.state - run.true_x[i + H]
         pos.append(np.linalg.norm(err[scn.position]))
         full.append(np.abs(err))

@@ -13,9 +13,11 @@ and the deliberate ``Mismatch`` options:
   The car OCPs bound the lateral acceleration to stay where the kinematic model holds.
 
 Every OCP has a parameter ``d``: additive disturbances on chosen state derivatives (the
-quadrotor's three accelerations, the car's yaw rate and acceleration), zero in the nominal model.
-``sims.runner`` estimates ``d`` online from the one-step prediction error (offset-free MPC), the
-integral action that removes the car's steady along-track lag caused by its rolling losses.
+quadrotor's three accelerations, the car's yaw rate and acceleration), zero in the nominal model;
+the quadrotor's also has ``k``, the gain of its thrust acceleration (1 nominal, m / (m + payload)
+with a payload). ``sims.runner``'s estimators estimate them as states (offset-free MPC), which
+removes for example the car's steady along-track lag caused by its rolling losses. The OCPs
+declare what can be measured (``ocp.measurement``) with a nominal sensor noise.
 
 References are ``ocp.reference`` signals in state coordinates (with control feed-forward
 references), so the trace's tracking error is measured against exactly what the controller
@@ -30,8 +32,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from nmpc.mpc.estimation import block_slices
 from nmpc.ocp import models
-from nmpc.ocp.problem import OCP
+from nmpc.ocp.problem import OCP, CompiledOCP
 
 from .plants import CarPlant, Disturbance, MujocoPlant, QuadrotorPlant
 from .plots import CAR_CONTROLS, CAR_STATES, DRONE_CONTROLS, DRONE_STATES
@@ -50,13 +53,15 @@ _OVERLAY_POINTS = 72
 class Mismatch:
     """Deliberate differences between the MuJoCo plant and the prediction model (off by default).
 
-    ``noise``: standard deviation of Gaussian measurement noise on every state (model units).
-    ``delay``: actuation delay in control periods. ``wind``: constant world force (N) on the main
+    ``noise``: standard deviation of Gaussian measurement noise: a dict {measurement name: std}
+    in the measured quantity's units (the OCP's 'ocp.measurement' declarations), or one number
+    for every state in its own units (the old, deprecated form). ``delay``: actuation delay in
+    control periods. ``wind``: constant world force (N) on the main
     body. ``payload``: mass (kg) added to the main body. ``friction``: factor on all friction
     coefficients. ``seed``: seed of the measurement noise.
     """
 
-    noise: float = 0.0
+    noise: float | dict = 0.0
     delay: int = 0
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
     payload: float = 0.0
@@ -67,7 +72,7 @@ class Mismatch:
         """Keyword arguments of a ``MujocoPlant``."""
         return {
             "delay": self.delay,
-            "noise_std": self.noise,
+            "noise_std": 0.0 if isinstance(self.noise, dict) else self.noise,
             "rng": self.seed,
             "disturbance": Disturbance(self.wind, self.payload, self.friction),
         }
@@ -78,14 +83,19 @@ class Scenario:
     """One closed-loop run: what the controller predicts with and what it drives.
 
     ``ocp``: the prediction OCP (parametric x0, horizon ``N dt``, parameter ``d`` of the
-    disturbances on the states ``disturbed``); ``plant``: the MuJoCo plant, to be reset to
-    ``x0``; ``duration``, ``dt`` (control period), ``N``: the defaults of the run;
+    disturbances on the states ``disturbed``, its measurements); ``plant``: the MuJoCo plant,
+    to be reset to ``x0``; ``duration``, ``dt`` (control period), ``N``: the defaults of the run;
     ``reference(t)``: the tracked state reference (len(t), nx) for the trace; ``position``: the
     state indices of the position; ``window``: start (s) of the window over which the tracking
     RMSE is reported; ``scenery``: keyword arguments of ``sims.plots.summary_figure`` (track,
     obstacles, gates); ``overlays``: static render overlays (reference path, obstacles);
     ``outcome(t, x)``: the scenario's own checks on the true plant states, as named numbers;
-    ``disturbance_limit``: bound on the estimated |d| (state units per second).
+    'velocity': the state indices of the velocity (or speed);
+    'failure(x)': the failure conditions on a true plant state, (what, detail) at the first
+    one violated (a crash), else None; 'disturbances': the parameters the estimators estimate
+    as states; 'process_std', 'disturbance_std': their process noise on the states and on the
+    disturbances (derivative units); 'initial_std': their prior std of the start state and of
+    the disturbances; 'disturbance_bounds': (lb, ub) of the disturbances (for the MHE).
     """
 
     vehicle: str
@@ -104,7 +114,13 @@ class Scenario:
     scenery: dict = field(default_factory=dict)
     overlays: list[Overlay] = field(default_factory=list)
     outcome: Callable[[np.ndarray, np.ndarray], dict] = lambda t, x: {}
-    disturbance_limit: float = 1.0
+    failure: Callable[[np.ndarray], tuple[str, str] | None] = lambda x: None
+    velocity: list[int] = field(default_factory=list)
+    disturbances: tuple[str, ...] = ("d",)
+    process_std: np.ndarray | None = None
+    disturbance_std: float | np.ndarray = 0.1
+    initial_std: np.ndarray | None = None
+    disturbance_bounds: tuple = (-1.0, 1.0)
     camera: str = "chase"
 
 
@@ -146,8 +162,6 @@ def _disturbed(f: ca.SX, d: ca.SX, rows: list[int]) -> ca.SX:
 
 # -- quadrotor -------------------------------------------------------------------------------
 _DRONE_DISTURBED = [3, 4, 5]
-#: bound on the estimated acceleration disturbance (m/s^2): a third of g
-_DRONE_LIMIT = 3.0
 
 
 def flat_reference(position: Signal, m: float, g: float, yaw: float = 0.0) -> tuple[Signal, Signal]:
@@ -214,15 +228,22 @@ def _drone_ocp(
         labels=DRONE_CONTROLS,
     )
     d = ocp.parameter("d", len(_DRONE_DISTURBED), value=np.zeros(len(_DRONE_DISTURBED)))
+    gain = ocp.parameter("k", 1, value=1.0)
     xr = ocp.reference("xr", xr_fn)
     ur = ocp.reference("ur", ur_fn)
     f = models.quadrotor(x, u, **{k: params[k] for k in _QUAD_KEYS})
+    g = ca.DM([0.0, 0.0, params["g"]])
+    f = ca.vertcat(f[0:3], gain * (f[3:6] + g) - g, f[6:12])  # thrust acceleration times k
     ocp.dynamics(_disturbed(f, d, _DRONE_DISTURBED))
     Q = ca.DM(np.diag([q_pos] * 3 + [q_vel] * 3 + [q_att] * 3 + [q_rate] * 3))
     e = x - xr
-    ocp.stage_cost(ca.bilin(Q, e, e) + r_thrust * ca.sumsqr(u - ur))
+    ocp.stage_cost(ca.bilin(Q, e, e) + r_thrust * ca.sumsqr(u - ur / gain))  # thrust / k
     ocp.terminal_cost(terminal * ca.bilin(Q, e, e))
     ocp.path_constraint(x[6:8], lb=-tilt, ub=tilt, soft=True, weight=1e3, name="tilt")
+    ocp.measurement("position", x[0:3], std=0.001)
+    ocp.measurement("velocity", x[3:6], std=0.01)
+    ocp.measurement("attitude", x[6:9], std=0.005)
+    ocp.measurement("rates", x[9:12], std=0.02)
     ocp.initial_state()
     ocp.horizon(N * dt)
     return ocp, x
@@ -230,6 +251,42 @@ def _drone_ocp(
 
 def _drone_plant(mismatch: Mismatch) -> QuadrotorPlant:
     return QuadrotorPlant(**mismatch.plant_options())
+
+
+#: the drone's flying space: |x|, |y| <= 5 m and z <= 5 m above the floor
+_ARENA = 5.0
+#: the altitude at which the drone has hit the floor: its hull's half-height 0.01 m plus 1 cm
+_FLOOR = 0.02
+
+
+def _drone_failure(x: np.ndarray) -> tuple[str, str] | None:
+    """The drone's failure conditions: on the floor, tilted past 90 degrees, out of the arena."""
+    if x[2] <= _FLOOR:
+        return "crashed", f"altitude {x[2]:.2f} m"
+    tilt = float(np.degrees(np.arccos(np.clip(np.cos(x[6]) * np.cos(x[7]), -1.0, 1.0))))
+    if tilt > 90.0:
+        return "flipped", f"tilted {tilt:.0f} degrees"
+    if max(abs(x[0]), abs(x[1])) > _ARENA or x[2] > _ARENA:
+        return "left the arena", (
+            f"position ({x[0]:.2f}, {x[1]:.2f}, {x[2]:.2f}) m, outside |x|, |y| <= "
+            f"{_ARENA:g} m, z <= {_ARENA:g} m"
+        )
+    return None
+
+
+#: the drone scenarios' failure conditions and estimator tuning: process noise std on
+#: position (m/s), velocity (m/s^2), attitude (rad/s) and rates (rad/s^2), on the acceleration
+#: disturbance d (m/s^3) and the thrust gain k (1/s); prior std of the start state, d and k;
+#: bounds on d (a third of g) and k
+_DRONE_COMMON = {
+    "failure": _drone_failure,
+    "velocity": [3, 4, 5],
+    "disturbances": ("d", "k"),
+    "process_std": np.repeat([0.01, 0.2, 0.02, 0.5], 3),
+    "disturbance_std": np.r_[1.0, 1.0, 1.0, 0.1],
+    "initial_std": np.r_[np.repeat([0.01, 0.05, 0.02, 0.1], 3), np.full(3, 0.5), 0.1],
+    "disturbance_bounds": (np.r_[-3.0, -3.0, -3.0, 0.5], np.r_[3.0, 3.0, 3.0, 2.0]),
+}
 
 
 def _reach_outcome(
@@ -281,7 +338,7 @@ def drone_hover(mismatch: Mismatch = Mismatch()) -> Scenario:
         _DRONE_DISTURBED,
         overlays=[Solid("sphere", tuple(target), (0.05,), (0.1, 0.8, 0.3, 0.35))],
         outcome=_reach_outcome(target),
-        disturbance_limit=_DRONE_LIMIT,
+        **_DRONE_COMMON,
     )
 
 
@@ -319,7 +376,7 @@ def drone_point(mismatch: Mismatch = Mismatch()) -> Scenario:
             Solid("sphere", tuple(goal), (0.05,), (0.1, 0.8, 0.3, 0.35)),
         ],
         outcome=outcome,
-        disturbance_limit=_DRONE_LIMIT,
+        **_DRONE_COMMON,
     )
 
 
@@ -374,7 +431,7 @@ def drone_figure8(mismatch: Mismatch = Mismatch(), period: float = 4.0) -> Scena
             ),
             "peak speed [m/s]": float(np.max(np.linalg.norm(x[:, 3:6], axis=1))),
         },
-        disturbance_limit=_DRONE_LIMIT,
+        **_DRONE_COMMON,
     )
 
 
@@ -423,7 +480,7 @@ def drone_obstacle(mismatch: Mismatch = Mismatch()) -> Scenario:
             Solid("cylinder", (*pillar, 1.0), (radius, 1.0)),
         ],
         outcome=outcome,
-        disturbance_limit=_DRONE_LIMIT,
+        **_DRONE_COMMON,
     )
 
 
@@ -569,9 +626,42 @@ def _car_ocp(
     ocp.path_constraint(
         x[3] ** 2 * ca.tan(u[1]) / params["L"], lb=-lateral, ub=lateral, name="lateral acceleration"
     )
+    ocp.measurement("position", x[0:2], std=0.01)
+    ocp.measurement("heading", x[2], std=0.01)
+    ocp.measurement("speed", x[3], std=0.02)
     ocp.initial_state()
     ocp.horizon(N * dt)
     return ocp, x
+
+
+#: the car scenarios' estimator tuning: process noise std on position (m/s), heading (rad/s)
+#: and speed (m/s^2), on the yaw-rate and acceleration disturbances d (rad/s^2, m/s^3); prior
+#: std of the start state and of d
+_CAR_ESTIMATION = {
+    "velocity": [3],
+    "process_std": np.array([0.05, 0.05, 0.1, 0.3]),
+    "disturbance_std": 0.5,
+    "initial_std": np.array([0.02, 0.02, 0.02, 0.05, 0.5, 0.5]),
+}
+#: how far (m) the car may leave its track or road before the run counts as failed
+_CAR_MARGIN = 0.25
+
+
+def _off_path(offsets: Callable[[np.ndarray], np.ndarray], limit: float, what: str, where: str):
+    """A failure condition: 'what' when a distance (m) of the state (offsets of states (K, 4))
+    exceeds limit + margin."""
+    bound = limit + _CAR_MARGIN
+
+    def failure(x: np.ndarray) -> tuple[str, str] | None:
+        off = float(np.max(np.abs(offsets(x[None, :]))))
+        if off > bound:
+            return (
+                what,
+                f"{off:.2f} m from {where} (allowed {limit:g} m + margin {_CAR_MARGIN:g} m)",
+            )
+        return None
+
+    return failure
 
 
 def _tracking_outcome(xr_fn: Signal, window: float) -> Callable[[np.ndarray, np.ndarray], dict]:
@@ -616,6 +706,10 @@ def car_circle(mismatch: Mismatch = Mismatch(), R: float = 2.0, V: float = 1.5) 
         _CAR_DISTURBED,
         overlays=[Polyline(path.polyline(0, path.length), _REF_RGBA, 0.01)],
         outcome=_tracking_outcome(xr_fn, window),
+        failure=_off_path(
+            lambda x: np.hypot(x[:, 0], x[:, 1]) - R, 0.5, "off the track", "the circle"
+        ),
+        **_CAR_ESTIMATION,
     )
 
 
@@ -682,6 +776,16 @@ def car_track(
         ]
         + [Polyline(path.polyline(0, lap), _REF_RGBA, 0.006)],
         outcome=outcome,
+        failure=_off_path(
+            lambda x: (
+                np.abs([stadium_offset(px, py, a, R) for px, py in body_points(x, (0.0, p["L"]))])
+                + _HALF_WIDTH
+            ),
+            half_width,
+            "off the track",
+            "the centre line (tyre edge)",
+        ),
+        **_CAR_ESTIMATION,
     )
 
 
@@ -756,6 +860,16 @@ def car_lane_change(mismatch: Mismatch = Mismatch(), V: float = 1.5) -> Scenario
             Solid("cylinder", (*obstacle, 0.08), (radius, 0.08)),
         ],
         outcome=outcome,
+        failure=_off_path(
+            lambda x: (
+                np.abs([py - np.mean(road) for _, py in body_points(x, (0.0, p["L"]))])
+                + _HALF_WIDTH
+            ),
+            0.5 * (road[1] - road[0]),
+            "off the road",
+            "the middle of the road (tyre edge)",
+        ),
+        **_CAR_ESTIMATION,
     )
 
 
@@ -781,4 +895,30 @@ def build(vehicle: str, name: str, mismatch: Mismatch = Mismatch()) -> Scenario:
         raise ValueError(
             f"unknown {vehicle} scenario {name!r}; choose from {sorted(SCENARIOS[vehicle])}"
         )
-    return SCENARIOS[vehicle][name](mismatch)
+    scn = SCENARIOS[vehicle][name](mismatch)
+    if isinstance(mismatch.noise, dict):
+        prob = scn.ocp.compile()
+        std = np.zeros(prob.nx)
+        for quantity, value in mismatch.noise.items():
+            std[measured_states(prob, quantity)] = value
+        scn.plant.noise_std = std
+    return scn
+
+
+def measured_states(prob: CompiledOCP, name: str) -> list[int]:
+    """The state each entry of the measurement 'name' reads: its noise, in the measured units,
+    is noise on those states of the plant. Raises ValueError for an unknown measurement or
+    one that is not a selection of states."""
+    where = block_slices(prob.measurement_names)
+    if name not in where:
+        raise ValueError(f"unknown measurement {name!r}; the scenario measures {sorted(where)}")
+    rows = where[name]
+    n = rows.stop - rows.start
+    x, p = ca.SX.sym("x", prob.nx), ca.SX.sym("p", prob.np_)
+    y = prob.y(x, p)[rows]
+    J = ca.jacobian(y, x)
+    selects = not ca.depends_on(J, ca.vertcat(x, p)) and not ca.depends_on(y, p)
+    J = np.array(ca.evalf(J)) if selects else np.zeros((n, prob.nx))
+    if not (selects and np.all(np.sort(J, axis=1)[:, :-1] == 0) and np.all(J.max(axis=1) == 1)):
+        raise ValueError(f"measurement {name!r} is not a selection of states")
+    return [int(i) for i in J.argmax(axis=1)]
