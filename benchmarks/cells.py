@@ -378,34 +378,18 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
 
 
 def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
-    """A ``sims.scenarios`` scenario run as ``sims.runner.run`` runs it (offset-free MPC,
-    at most 100 iterations per step), with the cell's method, N and Ipopt options; the
-    tracking RMSE is that of the true plant positions over the scenario's window."""
-    from nmpc.mpc import closed_loop
+    """A ``sims.scenarios`` scenario run by ``sims.runner.run`` (offset-free MPC on the EKF's
+    state and disturbance estimate, at most 100 iterations per step), with the cell's method,
+    N and Ipopt options; the tracking RMSE is that of the true plant positions over the
+    scenario's window."""
     from nmpc.sims import runner, scenarios
 
     vehicle, name = parse_mujoco(spec["problem"])
     scn = scenarios.build(vehicle, name, scenarios.Mismatch(seed=spec["seed"]))
     N = spec["N"] or scn.N
-    start = time.perf_counter()
-    ctrl = runner.make_controller(scn, spec["method"], N, options=_solver_options(spec))
-    mpc = ctrl.mpc
-    build = time.perf_counter() - start
-    plant = scn.plant
-    plant.reset(scn.x0)
-    true_x = [plant.true_state]
-    start = time.perf_counter()
-    trace = closed_loop(
-        ctrl,
-        plant,
-        duration=scn.duration,
-        dt=scn.dt,
-        reference=scn.reference,
-        callback=lambda i, _: true_x.append(plant.true_state),
-    )
-    loop = time.perf_counter() - start
-    xs = np.array(true_x)
-    run = runner.Run(scn, trace, xs, ctrl, build, loop, scn.outcome(trace.t, xs))
+    run = runner.run(scn, spec["method"], N, options=_solver_options(spec))
+    trace, mpc, build, loop = run.trace, run.controller, run.build_time, run.wall_time
+    xs = run.true_x
     metrics, timing = _trace_metrics(trace, spec["period"] or scn.dt)
     e = xs[-1, scn.position] - trace.ref[-1, scn.position]
     metrics.update(

@@ -87,7 +87,7 @@ class MHE(Estimator):
                 f"the MHE needs a transcription with one control per interval (shooting, "
                 f"collocation); {self.method!r} has {len(u_slots)} control slots"
             )
-        self._u_index = np.array([s.index[: m.nu] for s in u_slots], dtype=int).reshape(-1, m.nu)
+        self._u_index = np.array([s.index[: m.nu] for s in u_slots], dtype=int)
         index, taus = self.nlp.state_slots
         last = np.flatnonzero(np.isclose(taus, 1.0))
         self._last_node = index[last[0]] if last.size else None  # none in single shooting

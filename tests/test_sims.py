@@ -62,6 +62,23 @@ def test_quadrotor_matches_model_with_rk4():
     assert plant.t == pytest.approx(1.0)
 
 
+def test_a_payload_adds_inertia_as_well_as_weight():
+    payload = 0.2 * 0.027
+    plant = QuadrotorPlant(
+        integrator="rk4", timestep=1e-3, disturbance=Disturbance(payload=payload)
+    )
+    kwargs = {k: plant.params[k] for k in QUAD_KEYS}
+    kwargs["m"] += payload  # the model of the heavier drone
+    x0 = np.array([0.0, 0.0, 1.0, 0.2, 0.0, 0.0, 0.1, -0.05, 0.0, 0.0, 0.0, 0.0])
+    u = np.array([0.0800, 0.0805, 0.0802, 0.0799])
+    plant.reset(x0)
+    sim = np.array([plant.apply(u, 0.01) for _ in range(50)])
+    ref = _model_trajectory(quadrotor, kwargs, x0, u, 0.01 * np.arange(1, 51))
+    err = np.max(np.abs(sim[:, :3] - ref[:, :3]))
+    print(f"\n20 % payload against the model of the heavier drone: max position error {err:.1e} m")
+    assert err < 1e-9  # measured 6.9e-11; 2e-2 when the payload only weighed (no inertia)
+
+
 @pytest.mark.parametrize(
     ("plant_cls", "x"),
     [
