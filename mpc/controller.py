@@ -46,8 +46,8 @@ class Controller(ABC):
         return np.zeros(0)
 
     def acting(self, u: np.ndarray, t: float, dt: float) -> np.ndarray:
-        """The command acting on the plant over [t, t + dt) once ``u`` is sent at t (what an
-        estimator's model is driven by): ``u`` itself unless the controller compensates a delay."""
+        """The command acting on the plant over [t, t + dt) once 'u' is sent at t (what an
+        estimator's model is driven by): 'u' itself unless the controller compensates a delay."""
         return u
 
 

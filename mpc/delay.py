@@ -10,7 +10,7 @@ over them, segment by segment (a buffered command u_j acting for s_j seconds),
 
     x^(t_k + tau) = F(... F(F(x_k, u_a, t_k, s_a), u_b, t_k + s_a, s_b) ...),
 
-with F the sampled model of ``nmpc.mpc.discrete``, and the inner controller is solved from that
+with F the sampled model of 'nmpc.mpc.discrete', and the inner controller is solved from that
 predicted state at that time: u_k = inner.step(x^(t_k + tau), t_k + tau). On a perfect model
 the inner controller then sees exactly the state its command will act on, so the delayed loop
 reproduces the undelayed one shifted by tau.
@@ -31,17 +31,17 @@ from .discrete import model_dynamics, sampled_model
 
 
 class DelayCompensation(Controller):
-    """``controller`` (MPC on any transcription, LQR, iLQR, ...) behind a known actuation delay.
+    """'controller' (MPC on any transcription, LQR, iLQR, ...) behind a known actuation delay.
 
-    ``model``: the OCP whose dynamics predict over the delay (usually the controller's own);
-    ``delay``: whole control periods; ``delay_time``: seconds on top; ``computation``: also
+    'model': the OCP whose dynamics predict over the delay (usually the controller's own);
+    'delay': whole control periods; 'delay_time': seconds on top; 'computation': also
     the time the step itself takes until its command is applied, a fixed number of seconds or
-    'measured' (the wall time of the previous inner step); ``u0``: the command acting before
-    the first one (default the model's control guess); ``params``: model parameters of the
-    prediction (default the controller's own); ``substeps``: RK4 steps per control period.
+    'measured' (the wall time of the previous inner step); 'u0': the command acting before
+    the first one (default the model's control guess); 'params': model parameters of the
+    prediction (default the controller's own); 'substeps': RK4 steps per control period.
 
-    ``last`` is the inner controller's step information (its plan starts at t + tau from the
-    predicted state) with ``extra["predicted_state"]`` and ``extra["delay"]`` (tau, s).
+    'last' is the inner controller's step information (its plan starts at t + tau from the
+    predicted state) with 'extra["predicted_state"]' and 'extra["delay"]' (tau, s).
     """
 
     def __init__(

@@ -1,8 +1,8 @@
 """The sampled-data model of an ODE: one held control over a step of any length.
 
 For x' = f(x, u, p, t) with u held over [t, t + h], the step x(t + h) = F(x, u, p, t, h) is
-taken by ``substeps`` steps of h / substeps of an explicit Runge-Kutta rule (the tableaus of
-``nmpc.transcription.integrators``, RK4 by default), so a predictor, a filter and the shooting
+taken by 'substeps' steps of h / substeps of an explicit Runge-Kutta rule (the tableaus of
+'nmpc.transcription.integrators', RK4 by default), so a predictor, a filter and the shooting
 transcriptions integrate the same model the same way.
 """
 
@@ -14,7 +14,7 @@ from nmpc.transcription.integrators import as_integrator
 
 
 def sampled_model(f: ca.Function, substeps: int = 4, method: str = "rk4") -> ca.Function:
-    """F(x, u, p, t, h) = x(t + h) for x' = f(x, u, p, t), u held; ``f`` has exactly these
+    """F(x, u, p, t, h) = x(t + h) for x' = f(x, u, p, t), u held; 'f' has exactly these
     four inputs (any sizes) and returns x'."""
     if f.n_in() != 4:
         raise ValueError(f"f must have the inputs (x, u, p, t), got {f.n_in()} inputs")

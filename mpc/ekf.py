@@ -1,7 +1,7 @@
 """The extended Kalman filter on the sampled model, with its Jacobians from CasADi.
 
 Prediction over h with the command u held and the process noise w held (w ~ N(0, Q),
-Q = diag(q^2)), z+ = F(z, u, w, t, h) by RK4 (``nmpc.mpc.discrete``):
+Q = diag(q^2)), z+ = F(z, u, w, t, h) by RK4 ('nmpc.mpc.discrete'):
 
     z- = F(z, u, 0, t, h),   A = dF/dz,   G = dF/dw,   P- = A P A' + G Q G';
 
@@ -24,8 +24,8 @@ from .estimation import Estimator, register
 
 @register("ekf")
 class EKF(Estimator):
-    """Extended Kalman filter of an OCP's model; ``substeps`` RK4 steps per update (the other
-    options are those of ``Estimator``)."""
+    """Extended Kalman filter of an OCP's model; 'substeps' RK4 steps per update (the other
+    options are those of 'Estimator')."""
 
     def __init__(self, ocp: OCP | CompiledOCP, *, substeps: int = 4, **options) -> None:
         super().__init__(ocp, **options)

@@ -1,4 +1,4 @@
-"""State estimation: the ``Estimator`` interface, its registry and the model estimators share.
+"""State estimation: the 'Estimator' interface, its registry and the model estimators share.
 
 The estimated state z = [x; d] stacks the OCP's states x and chosen model parameters d
 (disturbances: a constant force, a loss, a sensor offset), which become states of a random walk:
@@ -6,11 +6,11 @@ The estimated state z = [x; d] stacks the OCP's states x and chosen model parame
     z' = [f(x, u, p(d), t); 0] + w,        y = h(x, p(d)) + v,
 
 with w held over each sampling period, w ~ N(0, diag(q^2)), and v ~ N(0, diag(r^2)); h stacks the
-measurements chosen from those the OCP declares (``ocp.measurement``), r their std. An estimator
+measurements chosen from those the OCP declares ('ocp.measurement'), r their std. An estimator
 is fed each measurement y with the command u that acted since the previous one,
-``update(y, u, t) -> (z, P)``, and returns the estimate and its covariance. Estimators register a
-name (``@register("ekf")``) and are selected like transcriptions: a name, a spec 'name:k=v,...',
-a class or an instance (``get_estimator``).
+'update(y, u, t) -> (z, P)', and returns the estimate and its covariance. Estimators register a
+name ('@register("ekf")') and are selected like transcriptions: a name, a spec 'name:k=v,...',
+a class or an instance ('get_estimator').
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ ESTIMATORS: dict[str, type[Estimator]] = {}
 
 
 def register(name: str) -> Callable[[type[Estimator]], type[Estimator]]:
-    """Class decorator: make an estimator selectable by ``name``."""
+    """Class decorator: make an estimator selectable by 'name'."""
 
     def deco(cls: type[Estimator]) -> type[Estimator]:
         if name in ESTIMATORS and ESTIMATORS[name] is not cls:
@@ -43,7 +43,7 @@ def register(name: str) -> Callable[[type[Estimator]], type[Estimator]]:
 
 
 def get_estimator(estimator, ocp: OCP | CompiledOCP | None = None, **options) -> Estimator:
-    """An estimator from a name or spec 'mhe:window=10' (built on ``ocp`` with ``options``),
+    """An estimator from a name or spec 'mhe:window=10' (built on 'ocp' with 'options'),
     a class (likewise) or an instance (returned as it is)."""
     if isinstance(estimator, Estimator):
         if options:
@@ -62,7 +62,7 @@ def get_estimator(estimator, ocp: OCP | CompiledOCP | None = None, **options) ->
 
 
 def _named(values: dict | None, names: list[tuple[str, int]], default: np.ndarray, what: str):
-    """``default`` with the named blocks replaced by ``values[name]`` (a scalar or one value
+    """'default' with the named blocks replaced by 'values[name]' (a scalar or one value
     per entry)."""
     out, start, known = default.copy(), 0, dict(names)
     unknown = sorted(set(values or {}) - set(known))
@@ -79,7 +79,7 @@ def _named(values: dict | None, names: list[tuple[str, int]], default: np.ndarra
 
 
 def _vector(value, n: int, default: np.ndarray, what: str) -> np.ndarray:
-    """A scalar broadcast to n entries, n values, or ``default`` for None."""
+    """A scalar broadcast to n entries, n values, or 'default' for None."""
     if value is None:
         return default.copy()
     arr = np.asarray(value, dtype=float).ravel()
@@ -93,12 +93,12 @@ def _vector(value, n: int, default: np.ndarray, what: str) -> np.ndarray:
 class EstimationModel:
     """The model an estimator filters with: z = [x; d], z' = f_z(z, u, w, t), y = h_z(z).
 
-    ``ocp``: an OCP declaring its measurements; ``measure``: the names of those measured (default
-    all, in the declared order); ``disturbance``: names of parameters estimated as states;
-    ``params``: values of the other parameters (default the declared ones); ``process_std``: q
+    'ocp': an OCP declaring its measurements; 'measure': the names of those measured (default
+    all, in the declared order); 'disturbance': names of parameters estimated as states;
+    'params': values of the other parameters (default the declared ones); 'process_std': q
     of the states (state derivative units; a scalar or nx values; default 0.1 x the state
-    scale); ``disturbance_std``: q of the disturbances (default 0.1); ``measurement_std``: r by
-    measurement name (default the declared std); ``state_bounds``, ``disturbance_bounds``:
+    scale); 'disturbance_std': q of the disturbances (default 0.1); 'measurement_std': r by
+    measurement name (default the declared std); 'state_bounds', 'disturbance_bounds':
     (lb, ub) pairs (default the OCP's state bounds, none on the disturbances).
     """
 
@@ -171,17 +171,17 @@ class EstimationModel:
                 raise ValueError(f"{what} must be positive and finite, got {arr}")
         lo, hi = state_bounds if state_bounds is not None else (prob.x_lb, prob.x_ub)
         dlo, dhi = disturbance_bounds if disturbance_bounds is not None else (-np.inf, np.inf)
-        inf = np.full(self.nd, np.inf)
+        free_x, free_d = np.full(self.nx, np.inf), np.full(self.nd, np.inf)
         self.z_lb = np.concatenate(
             [
-                _vector(lo, self.nx, -inf, "state_bounds"),
-                _vector(dlo, self.nd, -inf, "disturbance_bounds"),
+                _vector(lo, self.nx, -free_x, "state_bounds"),
+                _vector(dlo, self.nd, -free_d, "disturbance_bounds"),
             ]
         )
         self.z_ub = np.concatenate(
             [
-                _vector(hi, self.nx, inf, "state_bounds"),
-                _vector(dhi, self.nd, inf, "disturbance_bounds"),
+                _vector(hi, self.nx, free_x, "state_bounds"),
+                _vector(dhi, self.nd, free_d, "disturbance_bounds"),
             ]
         )
         if np.any(self.z_lb > self.z_ub):
@@ -218,10 +218,10 @@ def block_slices(names: list[tuple[str, int]]) -> dict[str, slice]:
 class Estimator(ABC):
     """Estimates z = [x; d] from the measurements y and the commands u that acted.
 
-    ``reset(x0, t0)`` sets the prior N(z0, P0) at t0, before any measurement (z0 = [x0; d0],
-    P0 = diag(initial_std^2)); ``update(y, u, t)`` predicts from the previous time to t with u
+    'reset(x0, t0)' sets the prior N(z0, P0) at t0, before any measurement (z0 = [x0; d0],
+    P0 = diag(initial_std^2)); 'update(y, u, t)' predicts from the previous time to t with u
     held (u is None at the first update, which only corrects) and corrects with y. The keyword
-    options are those of ``EstimationModel``; ``initial_std`` is over z (default 0.1 x the state
+    options are those of 'EstimationModel'; 'initial_std' is over z (default 0.1 x the state
     scale, 1 for disturbances).
     """
 

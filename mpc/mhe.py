@@ -7,7 +7,7 @@ the commands u_{k-M}..u_{k-1} that acted between them, the MHE solves
     s.t.  z' = f_z(z, u_j, w_j, t) on interval j (u_j fixed to the data, w_j held),
           z_lb <= z_j <= z_ub,
 
-and returns z_M, the estimate at t_k. It is stated as an ``OCP`` (states z, controls (u, w),
+and returns z_M, the estimate at t_k. It is stated as an 'OCP' (states z, controls (u, w),
 the data [a_j; y_j] a reference sampled at the nodes with a_j = 1 at the first node and 0
 elsewhere, so the stage cost a |S (z - zbar)|^2 + |r^-1 (y - h)|^2 + |q^-1 w|^2 carries the
 arrival cost, S' S = Pbar^-1) and transcribed by any transcription with one control per
@@ -17,7 +17,7 @@ solve is warm-started by the NLP's shift of the previous window.
 The arrival cost is the filtering update: zbar = F(z_{k-M-1}, u_{k-M-1}) and
 Pbar = A P_{k-M-1} A' + G Q G' from the MHE's own estimate one step before the window and the
 covariance of an EKF run along the MHE's estimates (the first window uses the prior of
-``reset``). On a linear model with Gaussian noise this is the full-information estimate, so
+'reset'). On a linear model with Gaussian noise this is the full-information estimate, so
 the MHE equals the Kalman filter; its state bounds keep it feasible where the EKF is not.
 Until M + 1 measurements have arrived (and when a solve fails) the estimate is the EKF's.
 """
@@ -49,11 +49,11 @@ def window_solver(nlp, options: dict):
 
 @register("mhe")
 class MHE(Estimator):
-    """Moving-horizon estimator of an OCP's model over ``window`` sampling periods of ``dt``.
+    """Moving-horizon estimator of an OCP's model over 'window' sampling periods of 'dt'.
 
-    ``method``: a transcription (name, spec, class or instance) with one control per interval;
-    ``options``: solver options; ``substeps``: RK4 steps of the EKF that supplies the arrival
-    covariance; the other options are those of ``Estimator``. ``last`` tells whether the last
+    'method': a transcription (name, spec, class or instance) with one control per interval;
+    'options': solver options; 'substeps': RK4 steps of the EKF that supplies the arrival
+    covariance; the other options are those of 'Estimator'. 'last' tells whether the last
     estimate came from the window NLP ('mhe'), the EKF while the window fills ('ekf'), or the
     EKF after a failed solve ('ekf-fallback'), with the solver's iterations and time.
     """
@@ -151,7 +151,7 @@ class MHE(Estimator):
 
     def _arrival(self) -> tuple[np.ndarray, np.ndarray]:
         """(zbar, Pbar) at the window's first node: the prediction from the estimate one step
-        before it, or the prior of ``reset`` if the window starts there."""
+        before it, or the prior of 'reset' if the window starts there."""
         if len(self._history) < self.window + 1:
             return self._prior
         z, P = self._history[-self.window - 1]

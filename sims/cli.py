@@ -53,6 +53,8 @@ def _estimator_rows(res: Run) -> list[tuple[str, str]]:
     """What the estimator measured, how well it estimated, and its final disturbances."""
     import numpy as np
 
+    from .runner import prediction_error
+
     est, tr, scn = res.estimator, res.trace, res.scenario
     if est is None:
         return [("estimator", "none: the controller sees the measured state")]
@@ -63,6 +65,7 @@ def _estimator_rows(res: Run) -> list[tuple[str, str]]:
     )
     ms = 1e3 * np.median(tr.estimate_time)
     dist = m.parameters(tr.x_hat[-1])
+    pe = prediction_error(res, params=dist)
     return [
         ("estimator", f"{est.name.upper()} measuring {sensors}; {ms:.1f} ms per update"),
         (
@@ -78,13 +81,15 @@ def _estimator_rows(res: Run) -> list[tuple[str, str]]:
                 f"{k} = " + np.array2string(v, precision=3, suppress_small=True)
                 for k, v in dist.items()
             )
-            + f" (d on the derivatives of states {scn.disturbed})",
+            + f" (d on the derivatives of states {scn.disturbed}); the model with it drifts "
+            f"from MuJoCo by {pe['position_median'] * 1e3:.2f} mm (median, max "
+            f"{pe['position_max'] * 1e3:.2f} mm) in {pe['horizon']:.2g} s",
         ),
     ]
 
 
 def print_summary(res: Run, method: str, mismatch: Mismatch) -> None:
-    """Print the headline numbers of a ``sims.runner.Run`` (tracking, estimation, constraints,
+    """Print the headline numbers of a 'sims.runner.Run' (tracking, estimation, constraints,
     solver, model error, outcome, failure)."""
     from .runner import prediction_error
 
@@ -163,7 +168,7 @@ def _measure(items: list[str] | None) -> list[str] | None:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    """Run ``nmpc sim``: build the scenario, close the loop, print the summary, write files;
+    """Run 'nmpc sim': build the scenario, close the loop, print the summary, write files;
     the exit status is 1 when the run failed (a crash), else 0."""
     _check_paths(args)
     from .plots import summary_figure

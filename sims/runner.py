@@ -1,11 +1,11 @@
 """Running a scenario: the controller, the estimator, the closed loop, the metrics, the frames.
 
-``make_controller`` builds the scenario's MPC, behind ``DelayCompensation`` when the plant has
-an actuation delay; ``make_estimator`` an EKF or an MHE of its OCP that measures the chosen
-quantities and estimates the disturbance parameter ``d`` as states (offset-free MPC: a constant
-force, loss or slip is learned and compensated). ``run`` resets the plant and the estimator,
-runs ``mpc.closed_loop`` until the end or the scenario's first failure, and records the true
-plant states; ``prediction_error`` measures how far the nominal model (d = 0) drifts from
+'make_controller' builds the scenario's MPC, behind 'DelayCompensation' when the plant has
+an actuation delay; 'make_estimator' an EKF or an MHE of its OCP that measures the chosen
+quantities and estimates the disturbance parameter 'd' as states (offset-free MPC: a constant
+force, loss or slip is learned and compensated). 'run' resets the plant and the estimator,
+runs 'mpc.closed_loop' until the end or the scenario's first failure, and records the true
+plant states; 'prediction_error' measures how far the nominal model (d = 0) drifts from
 MuJoCo over 1 s of the controls that acted.
 """
 
@@ -48,7 +48,7 @@ def make_controller(
     delay: int | None = None,
 ) -> Controller:
     """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, Ipopt ``options``, at
-    most ``max_iter`` iterations per step), compensating ``delay`` control periods of
+    most 'max_iter' iterations per step), compensating 'delay' control periods of
     actuation delay (default: the plant's)."""
     mpc = MPC(
         scn.ocp,
@@ -72,7 +72,7 @@ def make_estimator(
     dt: float | None = None,
 ) -> Estimator:
     """An estimator ('ekf', 'mhe' or a spec such as 'mhe:window=20') of the scenario's OCP:
-    it measures ``measure`` (default every declared measurement) with the plant's noise where
+    it measures 'measure' (default every declared measurement) with the plant's noise where
     the plant has some (else the declared std) and estimates the scenario's disturbances within
     their bounds; its tuning is the scenario's."""
     prob = scn.ocp.compile()
@@ -148,9 +148,9 @@ def run(
     options: dict | None = None,
     verbose: bool = False,
 ) -> Run:
-    """Build the controller and the estimator (``estimator`` a name or spec, None for the
-    plain loop on the measured state), reset the plant and the estimator to ``scn.x0`` and run
-    the closed loop until the end or the scenario's first failure (then ``trace.failure``
+    """Build the controller and the estimator ('estimator' a name or spec, None for the
+    plain loop on the measured state), reset the plant and the estimator to 'scn.x0' and run
+    the closed loop until the end or the scenario's first failure (then 'trace.failure'
     says what happened, for example 'crashed at t = 0.90 s: altitude 0.01 m').
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
@@ -196,21 +196,21 @@ def run(
 
 
 def prediction_error(
-    run: Run, horizon: float = 1.0, stride: int = 5, d: np.ndarray | None = None
+    run: Run, horizon: float = 1.0, stride: int = 5, params: dict | None = None
 ) -> dict:
     """How far the prediction model drifts from MuJoCo in ``horizon`` seconds.
 
     From every ``stride``-th true state of the run, the model (RK4, 10 substeps per control
-    period) with disturbance ``d`` (default 0: the nominal model) is driven open loop by the
+    period) with the model parameters 'params' (default the nominal ones, no disturbance;
+    for example the estimated {'d': ..., 'k': ...}) is driven open loop by the
     controls that acted on the plant (after its delay), and compared with the true plant state
-    ``horizon`` later (or at the end of a shorter run). Returns the horizon used, the median
+    'horizon' later (or at the end of a shorter run). Returns the horizon used, the median
     and max position error (m) and the max error of every state over those windows.
     """
     scn, tr = run.scenario, run.trace
     dt = float(tr.t[1] - tr.t[0])
     H = min(max(1, int(round(horizon / dt))), tr.steps)
     starts = range(0, tr.steps - H + 1, stride)
-    params = None if d is None else {"d": d}
     model = ModelPlant(scn.ocp, params=params, integrator="rk4", substeps=10)
     pos, full = [], []
     for i in starts:

@@ -14,10 +14,10 @@ and the deliberate ``Mismatch`` options:
 
 Every OCP has a parameter ``d``: additive disturbances on chosen state derivatives (the
 quadrotor's three accelerations, the car's yaw rate and acceleration), zero in the nominal model;
-the quadrotor's also has ``k``, the gain of its thrust acceleration (1 nominal, m / (m + payload)
-with a payload). ``sims.runner``'s estimators estimate them as states (offset-free MPC), which
+the quadrotor's also has 'k', the gain of its thrust acceleration (1 nominal, m / (m + payload)
+with a payload). 'sims.runner''s estimators estimate them as states (offset-free MPC), which
 removes for example the car's steady along-track lag caused by its rolling losses. The OCPs
-declare what can be measured (``ocp.measurement``) with a nominal sensor noise.
+declare what can be measured ('ocp.measurement') with a nominal sensor noise.
 
 References are ``ocp.reference`` signals in state coordinates (with control feed-forward
 references), so the trace's tracking error is measured against exactly what the controller
@@ -53,10 +53,10 @@ _OVERLAY_POINTS = 72
 class Mismatch:
     """Deliberate differences between the MuJoCo plant and the prediction model (off by default).
 
-    ``noise``: standard deviation of Gaussian measurement noise: a dict {measurement name: std}
+    'noise': standard deviation of Gaussian measurement noise: a dict {measurement name: std}
     in the measured quantity's units (the OCP's 'ocp.measurement' declarations), or one number
-    for every state in its own units (the old, deprecated form). ``delay``: actuation delay in
-    control periods. ``wind``: constant world force (N) on the main
+    for every state in its own units (the old, deprecated form). 'delay': actuation delay in
+    control periods. 'wind': constant world force (N) on the main
     body. ``payload``: mass (kg) added to the main body. ``friction``: factor on all friction
     coefficients. ``seed``: seed of the measurement noise.
     """
@@ -83,8 +83,8 @@ class Scenario:
     """One closed-loop run: what the controller predicts with and what it drives.
 
     ``ocp``: the prediction OCP (parametric x0, horizon ``N dt``, parameter ``d`` of the
-    disturbances on the states ``disturbed``, its measurements); ``plant``: the MuJoCo plant,
-    to be reset to ``x0``; ``duration``, ``dt`` (control period), ``N``: the defaults of the run;
+    disturbances on the states 'disturbed', its measurements); 'plant': the MuJoCo plant,
+    to be reset to 'x0'; 'duration', 'dt' (control period), 'N': the defaults of the run;
     ``reference(t)``: the tracked state reference (len(t), nx) for the trace; ``position``: the
     state indices of the position; ``window``: start (s) of the window over which the tracking
     RMSE is reported; ``scenery``: keyword arguments of ``sims.plots.summary_figure`` (track,

@@ -117,6 +117,7 @@ def _parse(argv):
         (["sim", "drone", "--horizon", "12"], ["sim", "drone", "-N", "12"]),
         (["sim", "drone", "--trace", "t.npz"], ["sim", "drone", "--out", "t.npz"]),
         (["sim", "drone", "--no-progress"], ["sim", "drone", "-q"]),
+        (["sim", "drone", "--no-estimate"], ["sim", "drone", "--estimator", "none"]),
         (["bench", "--N", "10,20"], ["bench", "-N", "10,20"]),
         (["bench", "--methods", "a;b"], ["bench", "--method", "a;b"]),
         (["bench", "--loop-methods", "a"], ["bench", "--loop-method", "a"]),
@@ -129,6 +130,40 @@ def test_old_spellings_warn_and_mean_the_new_flag(old, new):
     ):
         got = _parse(old)
     assert got == _parse(new)
+
+
+def test_sim_noise_is_per_measured_quantity_and_a_bare_std_is_deprecated():
+    got = _parse(["sim", "car", "--noise", "position=0.01", "--noise", "heading=0.02"])
+    assert got["noise"] == [("position", 0.01), ("heading", 0.02)]
+    with pytest.warns(FutureWarning, match="--noise STD .* is deprecated"):
+        assert _parse(["sim", "car", "--noise", "0.01"])["noise"] == [(None, 0.01)]
+    got = _parse(["sim", "drone", "--measure", "position,attitude", "--estimator", "mhe"])
+    assert got["measure"] == ["position,attitude"] and got["estimator"] == "mhe"
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--estimator", "ukf"], "--estimator must be none or one of ['ekf', 'mhe']"),
+        (["--estimator", "none", "--measure", "position"], "--measure needs an estimator"),
+        (["--noise", "position=0.1", "--noise", "0.2"], "give NAME=STD per measured quantity"),
+        (["--noise", "lidar=0.1"], "unknown measurement 'lidar'"),
+        (["--measure", "lidar"], "unknown measurement 'lidar'"),
+    ],
+)
+def test_sim_rejects_bad_estimation_flags(argv, message, capsys):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        assert main(["sim", "car", "--duration", "0.1", "-q", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_sim_rejects_a_negative_noise_std(capsys):
+    with pytest.raises(SystemExit):
+        _parse(["sim", "car", "--noise", "position=-1"])
+    assert "a noise std must be >= 0" in capsys.readouterr().err
 
 
 def test_unified_flags_drive_solve(tmp_path, capsys):

@@ -31,7 +31,7 @@ def oscillator(stiffness: float = 1.0) -> OCP:
 
 
 class DelayedPlant(Plant):
-    """The model plant (CVODES) with each command acting ``tau`` seconds after it is sent;
+    """The model plant (CVODES) with each command acting 'tau' seconds after it is sent;
     records the true state at the moment each command takes effect."""
 
     def __init__(self, ocp: OCP, tau: float, u_idle: np.ndarray) -> None:

@@ -119,8 +119,9 @@ def test_constraint_scenarios_keep_clear_of_the_obstacles():
 
 def test_model_versus_mujoco_prediction_error_over_one_second(hover, circle):
     quad, car = prediction_error(hover), prediction_error(circle)
-    d_hat = circle.estimator.model.parameters(circle.trace.x_hat[-1])["d"]
-    car_d = prediction_error(circle, d=d_hat)
+    car_d = prediction_error(
+        circle, params=circle.estimator.model.parameters(circle.trace.x_hat[-1])
+    )
     exact = dataclasses.replace(hover.scenario, plant=QuadrotorPlant(integrator="rk4"))
     rk4 = prediction_error(run(exact))
     print(
