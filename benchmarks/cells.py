@@ -378,7 +378,7 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
 
 
 def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
-    """A ``sims.scenarios`` scenario run by ``sims.runner.run`` (offset-free MPC on the EKF's
+    """A 'sims.scenarios' scenario run by 'sims.runner.run' (offset-free MPC on the EKF's
     state and disturbance estimate, at most 100 iterations per step), with the cell's method,
     N and Ipopt options; the tracking RMSE is that of the true plant positions over the
     scenario's window."""

@@ -58,7 +58,7 @@ class Constraint:
 
 @dataclass(frozen=True)
 class Measurement:
-    """A measured output y = h(x, p) with the standard deviation ``std`` of its noise."""
+    """A measured output y = h(x, p) with the standard deviation 'std' of its noise."""
 
     name: str
     expr: ca.SX
@@ -305,9 +305,9 @@ class OCP:
     def measurement(self, name: str, h, std: ArrayLike = 1.0) -> None:
         """Declare a measured output y = h(x, p) + v with noise v ~ N(0, diag(std^2)).
 
-        ``h`` is an expression of the states and parameters (for example a position, or a
-        parameter as a sensor offset); ``std`` is in the units of h, a scalar or one per entry.
-        Estimators select measurements by ``name``.
+        'h' is an expression of the states and parameters (for example a position, or a
+        parameter as a sensor offset); 'std' is in the units of h, a scalar or one per entry.
+        Estimators select measurements by 'name'.
         """
         if not isinstance(name, str) or not name.isidentifier():
             raise ValueError(f"measurement name must be an identifier, got {name!r}")
