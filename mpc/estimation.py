@@ -16,30 +16,21 @@ a class or an instance ('get_estimator').
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.transcription.base import parse_spec
+from nmpc.transcription.base import parse_spec, registrar
 from nmpc.transcription.nlp import check_state
 
 ESTIMATORS: dict[str, type[Estimator]] = {}
 
 
-def register(name: str) -> Callable[[type[Estimator]], type[Estimator]]:
-    """Class decorator: make an estimator selectable by 'name'."""
-
-    def deco(cls: type[Estimator]) -> type[Estimator]:
-        if name in ESTIMATORS and ESTIMATORS[name] is not cls:
-            raise ValueError(f"an estimator named {name!r} is already registered")
-        ESTIMATORS[name] = cls
-        cls.name = name
-        return cls
-
-    return deco
+#: class decorator: make an estimator selectable by 'name'
+register = registrar(ESTIMATORS, "estimator")
 
 
 def get_estimator(estimator, ocp: OCP | CompiledOCP | None = None, **options) -> Estimator:
