@@ -46,6 +46,16 @@ def closed_loop(
             f"the control period {dt} s differs from the controller's interval "
             f"{controller.dt} s, which its warm start shifts by each step"
         )
+    if estimator is not None:
+        if not isinstance(estimator, Estimator):
+            raise TypeError(f"estimator must be an Estimator, got {type(estimator).__name__}")
+        if estimator.model.nx != controller.nx:
+            raise ValueError(
+                f"the estimator estimates {estimator.model.nx} states, the controller takes "
+                f"{controller.nx}"
+            )
+    if failure is not None and not callable(failure):
+        raise TypeError(f"failure must be a function of the plant, got {failure!r}")
     if steps is None:
         if duration is None:
             raise ValueError("closed_loop needs steps or duration")

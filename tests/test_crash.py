@@ -91,3 +91,26 @@ def test_summary_and_plot_report_one_rmse_over_one_window(capsys):
     sel = res.trace.t >= 1.5 - 1e-9
     e = res.trace.x_true[sel, :3] - res.trace.ref[sel, :3]
     assert rmse == pytest.approx(np.sqrt(np.mean(np.sum(e**2, axis=1))), rel=1e-12)
+
+
+def test_a_diverging_plant_ends_the_run_with_its_message_when_failures_are_checked():
+    from nmpc.mpc import Feedback, ModelPlant, closed_loop
+    from nmpc.ocp.problem import OCP
+
+    ocp = OCP("blow-up")
+    x = ocp.state("x")
+    ocp.control("u")
+    ocp.dynamics(x**3)
+    ocp.horizon(1.0)
+    plant = ModelPlant(ocp, integrator="rk4")
+    plant.reset([0.5])
+    ctrl = Feedback(lambda x, t: np.zeros(1), 1, 1, 0.5)
+    trace = closed_loop(ctrl, plant, steps=40, failure=lambda p: None)
+    print(f"\n{trace.failure}")
+    assert (
+        trace.failure.startswith("diverged at t = ") and "the model plant diverged" in trace.failure
+    )
+    assert trace.steps < 40 and len(trace.t) == trace.steps + 1
+    plant.reset([0.5])
+    with pytest.raises(RuntimeError, match="diverged"):  # without a failure check it raises
+        closed_loop(ctrl, plant, steps=40)

@@ -207,6 +207,22 @@ def test_bad_estimator_input_is_named():
         mhe.update([0.0, 0.0], [0.0], 0.25)
 
 
+def test_closed_loop_checks_its_estimator_and_failure_check():
+    from nmpc.mpc import ModelPlant, closed_loop
+    from nmpc.mpc.lqr import LQR
+
+    ocp = oscillator()
+    ctrl = LQR(np.zeros((1, 2)), np.zeros(2), np.zeros(1), DT)
+    plant = ModelPlant(ocp, params={"d": 0.0, "b": 0.0})
+    with pytest.raises(TypeError, match="estimator must be an Estimator"):
+        closed_loop(ctrl, plant, steps=1, estimator="ekf")
+    with pytest.raises(TypeError, match="failure must be a function"):
+        closed_loop(ctrl, plant, steps=1, failure="crash")
+    small = LQR(np.zeros((1, 1)), np.zeros(1), np.zeros(1), DT)
+    with pytest.raises(ValueError, match="the estimator estimates 2 states"):
+        closed_loop(small, plant, steps=1, estimator=EKF(ocp))
+
+
 def test_measurement_declarations_are_checked():
     ocp = OCP("m")
     x = ocp.state("x", 2)
