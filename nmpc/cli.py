@@ -140,8 +140,10 @@ def _sim_parser(sub) -> None:
         sub,
         "sim",
         "closed-loop NMPC of a MuJoCo quadrotor or car",
-        "Run one scenario in MuJoCo: the controller solves the OCP from the measured state every\n"
-        "control period; print the summary, and write a figure, a video and the trace.\n"
+        "Run one scenario in MuJoCo: every control period the estimator folds in what the\n"
+        "sensors measure and the controller solves the OCP from the estimate (ahead by the\n"
+        "actuation delay); print the summary, and write a figure, a video and the trace. A\n"
+        "crash (the scenario's failure conditions) stops the run there, with exit status 1.\n"
         f"Scenarios: {names}.",
         "  nmpc sim drone --scenario figure8 --method collocation -N 20 --plot d.png "
         "--video d.mp4\n"
