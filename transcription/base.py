@@ -25,17 +25,23 @@ from .nlp import NLP, NLPBuilder, shift_matrix
 METHODS: dict[str, type[Transcription]] = {}
 
 
-def register(name: str) -> Callable[[type[Transcription]], type[Transcription]]:
-    """Class decorator: make a backend selectable as ``method=name``."""
+def registered(table: dict[str, type], what: str, name: str) -> Callable[[type], type]:
+    """A class decorator that puts a class into 'table' under 'name' (and names it so), for a
+    registry of 'what' (transcriptions, estimators, ...)."""
 
-    def deco(cls: type[Transcription]) -> type[Transcription]:
-        if name in METHODS and METHODS[name] is not cls:
-            raise ValueError(f"a transcription named {name!r} is already registered")
-        METHODS[name] = cls
+    def deco(cls: type) -> type:
+        if name in table and table[name] is not cls:
+            raise ValueError(f"a {what} named {name!r} is already registered")
+        table[name] = cls
         cls.name = name
         return cls
 
     return deco
+
+
+def register(name: str) -> Callable[[type[Transcription]], type[Transcription]]:
+    """Class decorator: make a backend selectable as method=name."""
+    return registered(METHODS, "transcription", name)
 
 
 def parse_spec(spec: str) -> tuple[str, dict]:
