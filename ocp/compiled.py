@@ -86,7 +86,7 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
     )
     x_guess = None
     if any(v.guess is not None for v in ocp.states):
-        x_guess = _state_guess(ocp.states)
+        x_guess = _state_guess(ocp.states, ocp.t0)
     return CompiledOCP(
         name=ocp.name,
         nx=ocp.nx,
@@ -123,22 +123,29 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
         signals=[ocp.signals[v.name] for v in ocp.references],
         state_names=_element_names(ocp.states),
         control_names=_element_names(ocp.controls),
+        state_variables=[(v.name, v.size) for v in ocp.states],
+        control_variables=[(v.name, v.size) for v in ocp.controls],
+        objective_sign=ocp.objective_sign,
     )
 
 
-def _state_guess(states):
-    """x_guess(t) stacked from each state's constant or time-dependent guess."""
+def _state_guess(states, t0: float):
+    """x_guess(tau, T) stacked from each state's constant guess or its function of time
+    t = t0 + tau T or of tau (as declared by 'guess_in')."""
 
-    def one(v, t: float) -> np.ndarray:
+    def one(v, tau: float, T: float) -> np.ndarray:
         if v.guess is None:
             return np.zeros(v.size)
-        g = v.guess(t) if callable(v.guess) else v.guess
+        if callable(v.guess):
+            g = v.guess(tau if v.guess_in == "tau" else t0 + tau * T)
+        else:
+            g = v.guess
         out = np.asarray(g, dtype=float).ravel()
         if out.size != v.size or not np.all(np.isfinite(out)):
             raise ValueError(f"guess of state {v.name!r} must give {v.size} finite values")
         return out
 
-    return lambda t: np.concatenate([one(v, t) for v in states])
+    return lambda tau, T: np.concatenate([one(v, tau, T) for v in states])
 
 
 def _element_names(vs) -> list[str]:
@@ -152,22 +159,26 @@ def _element_names(vs) -> list[str]:
 
 
 def _final_state_value(ocp: OCP) -> np.ndarray | None:
-    """The fixed final state if the endpoint conditions pin every state (for guesses)."""
+    """The final state components that the endpoint conditions pin (for guesses): a row
+    a x_i + c = b with lb = ub, constant a != 0 and c, pins x_i = (b - c) / a. NaN marks
+    the free components; None if none is pinned."""
     if not ocp.final:
         return None
     e = ca.vertcat(*[c.expr for c in ocp.final])
     lb = np.concatenate([c.lb for c in ocp.final])
     ub = np.concatenate([c.ub for c in ocp.final])
-    x = ocp.x
-    if e.numel() != ocp.nx or not np.array_equal(lb, ub):
-        return None
-    jac_expr = ca.jacobian(e, x)
-    if ca.depends_on(jac_expr, ca.vertcat(x, ocp.p, ocp.T)) or ca.depends_on(
-        e, ca.vertcat(ocp.p, ocp.T)
-    ):
-        return None
-    J = np.array(ca.evalf(jac_expr))
-    if abs(np.linalg.det(J)) < 1e-12:
-        return None
-    c = np.array(ca.evalf(ca.substitute(e, x, ca.DM.zeros(ocp.nx)))).ravel()
-    return np.linalg.solve(J, lb - c)
+    x, others = ocp.x, ca.vertcat(ocp.p, ocp.T)
+    J = ca.jacobian(e, x)
+    c = ca.substitute(e, x, ca.DM.zeros(ocp.nx))
+    out = np.full(ocp.nx, np.nan)
+    for i in range(e.shape[0]):
+        row = ca.densify(J[i, :])
+        if lb[i] != ub[i] or ca.depends_on(row, ca.vertcat(x, others)):
+            continue
+        if ca.depends_on(c[i], others):
+            continue
+        a = np.array(ca.evalf(row)).ravel()
+        nz = np.flatnonzero(a)
+        if nz.size == 1:
+            out[nz[0]] = (lb[i] - float(ca.evalf(c[i]))) / a[nz[0]]
+    return None if np.isnan(out).all() else out

@@ -396,7 +396,9 @@ class _Start:
     def __init__(self, pr: CompiledOCP, x_init: np.ndarray, ne: int, guess: object | None) -> None:
         fixed = None if isinstance(pr.time, FreeTime) else float(pr.time)
         if guess is None:
-            xf = x_init if pr.x_final is None else pr.x_final
+            xf = (
+                x_init if pr.x_final is None else np.where(np.isnan(pr.x_final), x_init, pr.x_final)
+            )
             self._tau = np.array([0.0, 1.0])
             self._x = np.vstack([x_init, xf])
             self._lam = np.zeros((2, pr.nx))

@@ -12,6 +12,8 @@ An ``OCP`` states the lecture's problem
 
 with states, controls and parameters declared as named CasADi SX symbols. Time-varying
 references r(t) are symbols bound to signals; each transcription samples them on its own grid.
+Constraints may be written as comparisons, as in CasADi's Opti: 'a <= b', 'a >= b', 'a == b'
+and 'bounded(lb, a, ub)'; 'maximize(expr)' flips the objective's sense.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ class Variable:
     scale: np.ndarray
     guess: np.ndarray | Callable[[float], np.ndarray] | None = None
     labels: tuple[str, ...] = ()
+    guess_in: str = "t"
 
     @property
     def size(self) -> int:
@@ -108,6 +111,131 @@ def _check_bounds(lb: np.ndarray, ub: np.ndarray, what: str) -> None:
         raise ValueError(f"infeasible bounds on {what}[{i}]: lb = {lb[i]} > ub = {ub[i]}")
 
 
+@dataclass(frozen=True)
+class Bounded:
+    """The double-sided constraint lb <= expr <= ub, as 'bounded(lb, expr, ub)' writes it."""
+
+    lb: ArrayLike
+    expr: ca.SX
+    ub: ArrayLike
+
+
+def bounded(lb: ArrayLike, expr, ub: ArrayLike) -> Bounded:
+    """lb <= expr <= ub for 'path_constraint' and 'final_constraint' (Python cannot chain
+    comparisons of symbols: 'lb <= a <= ub' asks for the truth value of 'lb <= a')."""
+    return Bounded(lb, expr, ub)
+
+
+#: CasADi's comparison and logic operations, by the symbol they are written with
+_LOGIC_OPS = {
+    ca.OP_LT: "<",
+    ca.OP_LE: "<=",
+    ca.OP_EQ: "==",
+    ca.OP_NE: "!=",
+    ca.OP_NOT: "not",
+    ca.OP_AND: "and",
+    ca.OP_OR: "or",
+}
+_CONNECTIVES = (ca.OP_NOT, ca.OP_AND, ca.OP_OR)
+
+
+def _reject_logic(expr: ca.SX, what: str) -> None:
+    """Raise ValueError if a comparison or logic node of ``expr`` is used as a number.
+
+    Such a node is 0 or 1 with zero derivative almost everywhere, so a solver cannot move
+    it. Only the condition of 'if_else' (and connectives of conditions) may hold one.
+    """
+    syms = ca.symvar(expr)
+    f = ca.Function("check", [ca.vertcat(*syms)] if syms else [], [expr])
+    logical: dict[int, int] = {}  # work slot -> the logic op that wrote it
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op in (ca.OP_INPUT, ca.OP_CONST, ca.OP_PARAMETER):
+            logical.pop(f.instruction_output(k)[0], None)
+            continue
+        for i, slot in enumerate(f.instruction_input(k)):
+            if slot in logical and not (
+                op in _CONNECTIVES or (op == ca.OP_IF_ELSE_ZERO and i == 0)
+            ):
+                raise ValueError(
+                    f"{what}: the comparison or logic node '{_LOGIC_OPS[logical[slot]]}' is "
+                    "used as a number (it is 0 or 1, with zero derivative); state the "
+                    "constraint as a comparison, 'a <= b', 'a >= b', 'a == b' or "
+                    "'bounded(lb, a, ub)', or write the expression with fmin, fmax or if_else"
+                )
+        if op == ca.OP_OUTPUT:
+            continue
+        out = f.instruction_output(k)[0]
+        if op in _LOGIC_OPS:
+            logical[out] = op
+        else:
+            logical.pop(out, None)
+
+
+def _comparison_rows(e: ca.SX, what: str) -> list[tuple[ca.SX, float, float]]:
+    """Rows (h, lb, ub) of the scalar comparison ``e``: 'a <= b' (or '<') and 'a == b',
+    with a constant side moved into the bounds; 'logic_and(c1, c2)' gives both rows."""
+    if e.is_op(ca.OP_AND):
+        return _comparison_rows(e.dep(0), what) + _comparison_rows(e.dep(1), what)
+    if e.op() in (ca.OP_NE, ca.OP_OR, ca.OP_NOT):
+        raise ValueError(
+            f"{what}: '{_LOGIC_OPS[e.op()]}' does not state a constraint; use 'a <= b', "
+            "'a >= b', 'a == b', 'bounded(lb, a, ub)' or 'logic_and' of comparisons"
+        )
+    a, b = e.dep(0), e.dep(1)
+    for side in (a, b):
+        _reject_logic(side, what)
+    equal = e.is_op(ca.OP_EQ)
+    if b.is_constant():
+        c = float(b)
+        return [(a, c if equal else -np.inf, c)]
+    if a.is_constant():
+        c = float(a)
+        return [(b, c, c if equal else np.inf)]
+    return [(a - b, 0.0 if equal else -np.inf, 0.0)]
+
+
+def _constraint(value, lb, ub, default: tuple[float, float], what: str):
+    """(expr, lb, ub) of a constraint given as a comparison, a 'bounded', or an expression
+    with bounds (``default`` (lb, ub) where they are None)."""
+    comparison = isinstance(value, Bounded)
+    if comparison:
+        e = _as_expr(value.expr, what)
+        _reject_logic(e, what)
+        n = e.numel()
+        rows = None
+        lo = _as_vector(value.lb, n, -np.inf, f"{what} lb")
+        hi = _as_vector(value.ub, n, np.inf, f"{what} ub")
+    else:
+        e = ca.densify(ca.vec(_as_expr(value, what)))
+        tops = [e[i].op() in _LOGIC_OPS for i in range(e.numel())]
+        comparison = any(tops)
+        if comparison and not all(tops):
+            raise ValueError(
+                f"{what}: mixes comparisons with plain expressions; give each entry as a "
+                "comparison, or none"
+            )
+        if comparison:
+            rows = [r for i in range(e.numel()) for r in _comparison_rows(e[i], what)]
+            e = ca.vertcat(*[r[0] for r in rows])
+            lo = np.array([r[1] for r in rows])
+            hi = np.array([r[2] for r in rows])
+        else:
+            _reject_logic(e, what)
+            n = e.numel()
+            lo = _as_vector(lb, n, default[0], f"{what} lb")
+            hi = _as_vector(ub, n, default[1], f"{what} ub")
+    if comparison and (lb is not None or ub is not None):
+        raise ValueError(f"{what}: a comparison states its own bounds; do not pass lb or ub")
+    return ca.vec(e), lo, hi
+
+
+def _time_guess(lb: float, ub: float) -> float:
+    """The default guess of a free final time in [lb, ub]: sqrt(lb ub), the middle of the
+    bounds on a log scale (1 for [1e-3, 1e3]), or max(1, 2 lb) if T is unbounded above."""
+    return float(np.sqrt(lb * ub)) if np.isfinite(ub) else max(1.0, 2.0 * lb)
+
+
 class OCP:
     """An optimal control problem, declared symbol by symbol.
 
@@ -143,14 +271,28 @@ class OCP:
         self.x0_parametric = False
         self.t0 = 0.0
         self.time: float | FreeTime | None = None
+        self.objective_sign = 1.0
         self.meta: dict = {}
 
     # -- declarations -------------------------------------------------------------------
     def _declare(
-        self, kind: list[Variable], name: str, size: int, lb, ub, scale, guess, labels=None
+        self,
+        kind: list[Variable],
+        name: str,
+        size: int,
+        lb,
+        ub,
+        scale,
+        guess,
+        labels=None,
+        guess_in: str = "t",
     ) -> ca.SX:
         if not isinstance(name, str) or not name.isidentifier():
             raise ValueError(f"variable name must be an identifier, got {name!r}")
+        if name in ("t", "T"):
+            raise ValueError(f"{name!r} is reserved for time (ocp.t) and the final time (ocp.T)")
+        if guess_in not in ("t", "tau"):
+            raise ValueError(f"{name}: guess_in must be 't' or 'tau', got {guess_in!r}")
         taken = {v.name for v in self.states + self.controls + self.parameters + self.references}
         if name in taken:
             raise ValueError(f"a variable named {name!r} is already declared")
@@ -162,6 +304,11 @@ class OCP:
         sc = _as_vector(scale, size, 1.0, f"{name} scale")
         if (sc <= 0).any():
             raise ValueError(f"{name}: scales must be positive")
+        if callable(guess) and kind is not self.states:
+            raise TypeError(
+                f"{name}: a control guess at declaration is a constant; give a trajectory at "
+                f"solve time, solve(..., guess={{{name!r}: f}})"
+            )
         if guess is None or callable(guess):
             g = guess
         else:
@@ -169,18 +316,28 @@ class OCP:
         if labels is not None and len(labels) != size:
             raise ValueError(f"{name}: {len(labels)} labels for {size} entries")
         sym = ca.SX.sym(name, size)
-        kind.append(Variable(name, sym, lb_a, ub_a, sc, g, tuple(labels or ())))
+        kind.append(Variable(name, sym, lb_a, ub_a, sc, g, tuple(labels or ()), guess_in))
         return sym
 
     def state(
-        self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None, labels=None
+        self,
+        name: str,
+        size: int = 1,
+        lb=None,
+        ub=None,
+        scale=None,
+        guess=None,
+        labels=None,
+        guess_in: str = "t",
     ) -> ca.SX:
         """Declare a state vector with simple bounds ``lb <= x <= ub`` and nominal ``scale``.
 
-        ``guess`` is a constant or a function of time (for example the reference) that
-        transcriptions use as their initial guess; ``labels`` name the entries in plots.
+        ``guess`` is a constant or a function that transcriptions use as their initial
+        guess: of time t (``guess_in='t'``, for example the reference) or of the normalised
+        time tau = (t - t0) / T in [0, 1] (``guess_in='tau'``, which needs no guess of a free
+        final time); ``labels`` name the entries in plots.
         """
-        return self._declare(self.states, name, size, lb, ub, scale, guess, labels)
+        return self._declare(self.states, name, size, lb, ub, scale, guess, labels, guess_in)
 
     def control(
         self, name: str, size: int = 1, lb=None, ub=None, scale=None, guess=None, labels=None
@@ -225,10 +382,20 @@ class OCP:
         """Add E(x(T), p, T, r(T)) to the cost (use ``ocp.T`` for minimum time)."""
         self.E = self.E + self._scalar(E, "terminal cost")
 
-    def minimize_time(self, lb: float = 1e-3, ub: float = 1e3, guess: float = 1.0) -> None:
-        """Minimum-time problem: free final time and J = T."""
+    def minimize_time(
+        self, lb: float = 1e-3, ub: float = np.inf, guess: float | None = None
+    ) -> None:
+        """Minimum-time problem: free final time T in [lb, ub] and J = T (the guess rule is
+        free_time's)."""
         self.free_time(lb, ub, guess)
         self.terminal_cost(self.T)
+
+    def maximize(self, expr) -> None:
+        """Maximise the terminal expression expr(x(T), p, T); costs declared by the other
+        verbs count as penalties, so the problem is max expr - J. The solver minimises
+        -expr + J; 'Solution.objective' reports expr - J, in the user's sign."""
+        self.E = self.E - self._scalar(expr, "maximised expression")
+        self.objective_sign = -1.0
 
     @staticmethod
     def _scalar(value, what: str) -> ca.SX:
@@ -238,18 +405,19 @@ class OCP:
         return e
 
     def path_constraint(
-        self, h, lb=None, ub=0.0, soft: bool = False, weight: float = 1e3, name: str = ""
+        self, h, lb=None, ub=None, soft: bool = False, weight: float = 1e3, name: str = ""
     ) -> None:
         """Add the path constraint ``lb <= h(x, u, p, t, r) <= ub`` (default ``h <= 0``).
 
-        A soft constraint is relaxed by slacks s >= 0 with the exact L1 penalty weight * s.
+        ``h`` may be a comparison instead, which states its own bounds: 'a <= b', 'a >= b',
+        'a == b' (entrywise for vectors), 'bounded(lb, a, ub)', or 'ca.logic_and' of comparisons.
+        Any other use of a comparison or logic node is a ValueError. A soft constraint is
+        relaxed by slacks s >= 0 with the exact L1 penalty weight * s.
         """
-        e = _as_expr(h, "path constraint")
-        n = e.numel()
-        lo = _as_vector(lb, n, -np.inf, "path constraint lb")
-        hi = _as_vector(ub, n, np.inf, "path constraint ub")
-        _check_bounds(lo, hi, f"path constraint {name or len(self.path)}")
-        self.path.append(Constraint(ca.vec(e), lo, hi, soft, float(weight), name))
+        what = f"path constraint {name or len(self.path)}"
+        e, lo, hi = _constraint(h, lb, ub, (-np.inf, 0.0), what)
+        _check_bounds(lo, hi, what)
+        self.path.append(Constraint(e, lo, hi, soft, float(weight), name))
 
     def initial_state(self, value: ArrayLike | None = None) -> None:
         """Fix x(t0) = value, or (value None) make x0 a parameter given at solve time."""
@@ -259,18 +427,38 @@ class OCP:
             self.x0 = _as_vector(value, self.nx, 0.0, "initial state")
             self.x0_parametric = False
 
-    def final_constraint(self, e, lb=0.0, ub=0.0) -> None:
-        """Add the endpoint condition ``lb <= e(x(T), p, T) <= ub`` (default e = 0)."""
-        ex = _as_expr(e, "final constraint")
-        n = ex.numel()
-        lo = _as_vector(lb, n, -np.inf, "final constraint lb")
-        hi = _as_vector(ub, n, np.inf, "final constraint ub")
-        _check_bounds(lo, hi, "final constraint")
-        self.final.append(Constraint(ca.vec(ex), lo, hi))
+    def final_constraint(self, e, lb=None, ub=None) -> None:
+        """Add the endpoint condition ``lb <= e(x(T), p, T) <= ub`` (default e = 0), or a
+        comparison as 'path_constraint' takes it ('x[0] >= 1', 'bounded(0, x[1], 2)')."""
+        what = "final constraint"
+        ex, lo, hi = _constraint(e, lb, ub, (0.0, 0.0), what)
+        _check_bounds(lo, hi, what)
+        self.final.append(Constraint(ex, lo, hi))
 
-    def final_state(self, value: ArrayLike) -> None:
-        """Endpoint condition x(T) = value."""
-        self.final_constraint(self.x - _as_vector(value, self.nx, 0.0, "final state"))
+    def final_state(self, value, mask: ArrayLike | None = None) -> None:
+        """Endpoint condition x_i(T) = value_i for the fixed components: those whose value is
+        not None (``final_state([None, 5, 45, 0])``), or, with a boolean ``mask``, those
+        where it is true. The default guess interpolates the fixed components and holds the
+        others at x0."""
+        n = self.nx
+        items = list(np.ravel(np.asarray(value, dtype=object)))
+        if len(items) == 1 and n > 1:
+            items = items * n
+        if len(items) != n:
+            raise ValueError(f"final state: expected {n} values, got {len(items)}")
+        fixed = np.array([v is not None for v in items])
+        if mask is not None:
+            m = np.asarray(mask)
+            if m.dtype != bool or m.size != n:
+                raise ValueError(f"final state mask must be {n} booleans, got {mask!r}")
+            if np.any(m.ravel() & ~fixed):
+                raise ValueError("final state: the mask selects a component whose value is None")
+            fixed = m.ravel()
+        if not fixed.any():
+            raise ValueError("final state: no component is fixed")
+        idx = np.flatnonzero(fixed)
+        values = _as_vector([items[i] for i in idx], idx.size, 0.0, "final state")
+        self.final.append(Constraint(self.x[idx.tolist()], values, values))
 
     def horizon(self, T: float) -> None:
         """A fixed horizon of ``T`` seconds."""
@@ -278,13 +466,16 @@ class OCP:
             raise ValueError(f"horizon must be a positive finite time, got {T}")
         self.time = float(T)
 
-    def free_time(self, lb: float, ub: float, guess: float | None = None) -> None:
-        """A free final time T with ``lb <= T <= ub``."""
-        if not 0 < lb <= ub:
+    def free_time(self, lb: float, ub: float = np.inf, guess: float | None = None) -> None:
+        """A free final time T with ``lb <= T <= ub`` (ub may be inf).
+
+        The default guess is sqrt(lb ub), the middle of the bounds on a log scale (1 for
+        [1e-3, 1e3]), or max(1, 2 lb) when T is unbounded above; minimize_time shares it.
+        """
+        if not (np.isfinite(lb) and 0 < lb <= ub):
             raise ValueError(f"free time bounds must satisfy 0 < lb <= ub, got [{lb}, {ub}]")
-        g = float(np.sqrt(lb * ub) if not np.isfinite(ub) else 0.5 * (lb + ub))
-        g = g if guess is None else float(guess)
-        if not lb <= g <= ub:
+        g = _time_guess(float(lb), float(ub)) if guess is None else float(guess)
+        if not (lb <= g <= ub and np.isfinite(g)):
             raise ValueError(f"free time guess {g} outside its bounds [{lb}, {ub}]")
         self.time = FreeTime(float(lb), float(ub), g)
 
@@ -336,6 +527,10 @@ class CompiledOCP:
 
     f(x, u, p, t, r) -> x';  L(x, u, p, t, r);  l(x, u, p, t, r) (stage cost);  E(x, p, T, r);
     h(x, u, p, t, r) with bounds [h_lb, h_ub] (soft rows flagged);  e(x, p, T) with bounds.
+    x_guess(tau, T) is the declared state guess at tau in [0, 1] for the final time T;
+    x_final the final state where the endpoint conditions pin it (NaN where free, None if
+    nothing is pinned); objective_sign is -1 after 'maximize' (the reported objective is
+    objective_sign times the minimised one).
     """
 
     name: str
@@ -361,7 +556,7 @@ class CompiledOCP:
     u_ub: np.ndarray
     x_scale: np.ndarray
     u_scale: np.ndarray
-    x_guess: Callable[[float], np.ndarray] | None
+    x_guess: Callable[[float, float], np.ndarray] | None
     u_guess: np.ndarray
     x0: np.ndarray | None
     x0_parametric: bool
@@ -373,10 +568,18 @@ class CompiledOCP:
     signals: list[Signal]
     state_names: list[str] = field(default_factory=list)
     control_names: list[str] = field(default_factory=list)
+    state_variables: list[tuple[str, int]] = field(default_factory=list)
+    control_variables: list[tuple[str, int]] = field(default_factory=list)
+    objective_sign: float = 1.0
 
     @property
     def free_final_time(self) -> bool:
         return isinstance(self.time, FreeTime)
+
+    @property
+    def T_guess(self) -> float:
+        """The fixed horizon, or the guess of a free final time."""
+        return self.time.guess if self.free_final_time else float(self.time)
 
     def parameter_vector(self, params: dict[str, ArrayLike] | None = None) -> np.ndarray:
         """Assemble the numeric parameter vector from declared values and overrides."""
