@@ -20,7 +20,10 @@ class Solution:
     x_fine, u_fine`` the backend's dense trajectory (RK substeps, collocation points).
     ``control(t)`` evaluates the control exactly (held, or the backend's polynomial) and
     ``state(t)`` interpolates the dense states linearly. ``constraint_violation`` is
-    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling.
+    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. ``objective`` is in the
+    user's sense (the maximised value after 'ocp.maximize'). ``message`` explains a failure
+    where it can (the first NaN or inf, see nmpc.transcription.diagnose); ``refinement``
+    lists the passes of an automatic mesh refinement (see nmpc.transcription.refine).
     """
 
     method: str
@@ -43,6 +46,8 @@ class Solution:
     nlp: NLP = field(repr=False)
     result: SolveResult = field(repr=False)
     p: np.ndarray = field(repr=False)
+    message: str = ""
+    refinement: list = field(default_factory=list, repr=False)
 
     @classmethod
     def from_result(cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float) -> Solution:
@@ -64,7 +69,7 @@ class Solution:
             t_fine=tf.ravel(),
             x_fine=xf.T,
             u_fine=uf.T,
-            objective=res.f,
+            objective=pr.objective_sign * res.f,
             success=res.success,
             status=res.status,
             iterations=res.iterations,
@@ -113,6 +118,14 @@ class Solution:
             f"max constraint violation {self.constraint_violation:.2e}",
             "final state " + np.array2string(self.x[-1], precision=4, suppress_small=True),
         ]
+        if self.refinement:
+            r = self.refinement[-1]
+            lines.append(
+                f"refinement  {len(self.refinement)} passes, {r.intervals} intervals, "
+                f"max error estimate {r.max_error:.2e}"
+            )
+        if self.message:
+            lines.append(f"diagnosis   {self.message}")
         return "\n".join(lines)
 
     def save(self, path: str | Path) -> None:

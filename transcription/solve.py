@@ -23,7 +23,8 @@ def solve(
     x0=None,
     params: dict | None = None,
     t0: float | None = None,
-    guess: Solution | None = None,
+    guess=None,
+    guess_in: str = "t",
     options: dict | None = None,
     verbose: bool = False,
     **method_options,
@@ -31,8 +32,11 @@ def solve(
     """Transcribe ``ocp`` with ``method`` (a name, class or instance) and solve with Ipopt.
 
     ``N`` and ``method_options`` configure the backend (``degree=3, scheme='radau'``, ...);
-    ``x0`` sets a parametric initial state, ``params`` parameter values, ``guess`` a starting
-    Solution (of any backend), ``options`` Ipopt options ('max_iter', 'ipopt.tol', ...).
+    ``x0`` sets a parametric initial state, ``params`` parameter values, ``guess`` the
+    starting point: a Solution of any backend, a state trajectory (a callable of t, or of tau
+    in [0, 1] with ``guess_in='tau'``, or an array on the grid) or a dict by variable name
+    with 'T' for the final time (see nmpc.transcription.guess); ``options`` Ipopt options
+    ('max_iter', 'ipopt.tol', ...).
     A failed solve returns a Solution with ``success`` False and Ipopt's status.
     """
     if not isinstance(ocp, OCP):
@@ -46,5 +50,5 @@ def solve(
     build = time.perf_counter() - start
     p = nlp_parameters(nlp, x0, params, t0)
     x0_num = None if x0 is None else np.asarray(x0, float).ravel()
-    res = solver.solve(p, initial_guess(nlp, x0_num, guess))
+    res = solver.solve(p, initial_guess(nlp, x0_num, guess, guess_in, t0))
     return Solution.from_result(nlp, res, p, build)
