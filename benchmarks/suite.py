@@ -34,11 +34,12 @@ from .problems import MODEL_SCENARIOS
 
 SCHEMA_ID = "nmpc-bench/1"
 EXECUTORS = ("local", "ray", "dask")
-#: One spec per transcription backend.
+#: One spec per transcription backend (collocation with held controls: benchmarks/PROBLEMS.md
+#: defines the problems with u piecewise constant).
 TRANSCRIPTIONS = [
     "single_shooting",
     "multiple_shooting",
-    "collocation:degree=3",
+    "collocation:degree=3,controls=interval",
     "piecewise_constant:segments=10",
     "polynomial:order=3,segments=5",
 ]
@@ -57,7 +58,9 @@ QUICK = {
 #: The default (full) matrix.
 FULL = {
     "problems": OPEN_LOOP_PROBLEMS,
-    "methods": TRANSCRIPTIONS[:3] + ["collocation:degree=2,scheme=radau"] + TRANSCRIPTIONS[3:],
+    "methods": TRANSCRIPTIONS[:3]
+    + ["collocation:degree=2,scheme=radau,controls=interval"]
+    + TRANSCRIPTIONS[3:],
     "Ns": [10, 20, 50],
     "repeat": 5,
     "scenarios": ["quadrotor_hover", "car_circle", "mujoco:car/circle", "mujoco:drone/hover"],

@@ -86,7 +86,7 @@ class MPC(Controller):
             )
         if N is not None:
             method_options["N"] = N
-        self.method = get_method(method, **method_options)
+        self.method = get_method(method, **method_options).for_mpc()
         if dt is not None:
             if not dt > 0:
                 raise ValueError(f"dt must be positive, got {dt}")

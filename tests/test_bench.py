@@ -98,7 +98,9 @@ def test_quick_reproduces_the_reference_numbers(quick):
     assert p1["objective"] == pytest.approx(53.6638, abs=1e-4)
     assert p1["final_error"] == pytest.approx(5.0e-3, rel=0.01)
     ms = cells["open_loop|cartpole_swingup|multiple_shooting|N=default"]["metrics"]
-    dc = cells["open_loop|cartpole_swingup|collocation:degree=3|N=default"]["metrics"]
+    dc = cells["open_loop|cartpole_swingup|collocation:degree=3,controls=interval|N=default"][
+        "metrics"
+    ]
     assert ms["objective"] == pytest.approx(53.6638, abs=1e-4)
     assert dc["objective"] == pytest.approx(53.6628, abs=1e-4)
     assert dc["final_error"] < 1e-5 < ms["final_error"]
@@ -106,7 +108,10 @@ def test_quick_reproduces_the_reference_numbers(quick):
         p3 = cells[f"closed_loop|car_circle|{method}|N=default"]
         assert p3["metrics"]["closed_loop_cost"] == pytest.approx(607.876, abs=1e-3)
         assert p3["metrics"]["check_passed"]
-    assert "vs_baseline" in cells["open_loop|car_circle|collocation:degree=3|N=default"]["timing"]
+    assert (
+        "vs_baseline"
+        in cells["open_loop|car_circle|collocation:degree=3,controls=interval|N=default"]["timing"]
+    )
 
 
 def test_results_match_the_schema(quick):

@@ -13,7 +13,7 @@ def test_solve_with_a_transcription_and_plot(tmp_path, capsys):
                 "solve",
                 "cartpole_swingup",
                 "--method",
-                "collocation:degree=3",
+                "collocation:degree=3,controls=interval",
                 "-N",
                 "50",
                 "--plot",

@@ -29,9 +29,11 @@ def riccati():
 
 @pytest.fixture(scope="module")
 def direct():
-    """Direct solutions of both problems by multiple shooting and collocation, N = 50."""
+    """Direct solutions of both problems by multiple shooting and collocation, N = 50, with
+    held controls (the checks' tolerances are those of a piecewise-constant control)."""
+    held = {"collocation": {"controls": "interval"}}
     return {
-        (name, method): solve(make(), method, N=50)
+        (name, method): solve(make(), method, N=50, **held.get(method, {}))
         for name, make in [("lq", linear_quadratic), ("min_time", min_time_double_integrator)]
         for method in ["multiple_shooting", "collocation"]
     }

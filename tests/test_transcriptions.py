@@ -68,7 +68,9 @@ def test_cartpole_all_backends_converge_and_agree(cartpole_solutions):
     # benchmarks/PROBLEMS.md P1 reference optima (plain CasADi + Ipopt)
     assert costs["multiple_shooting"] == pytest.approx(53.6638, abs=1e-3)
     assert costs["single_shooting"] == pytest.approx(53.6638, abs=1e-3)
-    assert costs["collocation-degree3-schemelegendre"] == pytest.approx(53.6628, abs=1e-3)
+    assert costs["collocation-degree3-schemelegendre-controlsinterval"] == pytest.approx(
+        53.6628, abs=1e-3
+    )
     values = np.array(list(costs.values()))
     assert values.max() / values.min() - 1 < 0.03, costs
 
@@ -118,7 +120,7 @@ def test_coarse_grid_violates_path_constraints_between_nodes(name):
 
 def test_a_solution_of_another_backend_warm_starts_any_backend(cartpole_solutions):
     ocp = get_problem("cartpole_swingup")
-    start = cartpole_solutions["collocation-degree3-schemelegendre"]
+    start = cartpole_solutions["collocation-degree3-schemelegendre-controlsinterval"]
     for name, opts in [
         ("polynomial", {"order": 3, "segments": 10}),
         ("piecewise_constant", {"segments": 50}),

@@ -152,13 +152,25 @@ class Transcription(ABC):
 
     def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
         """u at normalised horizon time ``tau`` (default: held from the interval start)."""
-        U = ca.horzcat(*ctx.node_u)
-        inner = ca.DM(ctx.grid[1:-1])
-        return ca.vertcat(*[ca.pw_const(tau, inner, U[i, :].T) for i in range(U.shape[0])])
+        return piecewise(tau, ctx.grid, ca.horzcat(*ctx.node_u))
+
+    def for_mpc(self) -> Transcription:
+        """The transcription a receding-horizon controller uses: this one, with any default
+        chosen for a plant that holds each control for a sampling period."""
+        return self
 
     def coefficient_shift(self, ctx: Context) -> sp.csr_matrix | None:
         """The warm-start shift of backend-specific ('coef') variables, if any."""
         return None
+
+
+def piecewise(tau, grid: np.ndarray, values):
+    """The columns of ``values`` (n x N, SX or MX) as a function constant on the intervals
+    [grid_k, grid_k+1): v_0 + sum_k (v_k - v_k-1) [tau >= grid_k], k = 1..N-1."""
+    out = values[:, 0]
+    for k in range(1, values.shape[1]):
+        out = out + (values[:, k] - values[:, k - 1]) * (tau >= float(grid[k]))
+    return out
 
 
 class Context:

@@ -1,10 +1,16 @@
 """Direct collocation on Legendre or Radau points of any degree 1 to 9.
 
 On interval k the state is the Lagrange polynomial through x_k = X_k0 and the collocation
-states X_k1..X_kd at tau_1..tau_d; the control is held, u(t) = u_k. With the basis l_r:
-  collocation  h_k f(X_kj, u_k, t_kj) = sum_r l_r'(tau_j) X_kr,   j = 1..d,
+states X_k1..X_kd at tau_1..tau_d. The control is either held, u(t) = u_k
+(``controls='interval'``), or the Lagrange polynomial of degree d - 1 through the control
+values U_k1..U_kd at the collocation points (``controls='points'``, as GPOPS-II and PSOPT
+place it). With the state basis l_r and u_j = u_k or U_kj:
+  collocation  h_k f(X_kj, u_j, t_kj) = sum_r l_r'(tau_j) X_kr,   j = 1..d,
   continuity   x_{k+1} = sum_r l_r(1) X_kr,
-  cost         integral of L over the interval = h_k sum_j (int_0^1 l_j) L(X_kj, u_k, t_kj).
+  cost         integral of L over the interval = h_k sum_j (int_0^1 m_j) L(X_kj, u_j, t_kj),
+with m_j the Lagrange basis on tau_1..tau_d. A held control limits the objective to the
+O(h^2) of a piecewise-constant control; controls at the points keep the order of the
+collocation scheme (2d for Legendre, 2d - 1 for Radau, on smooth problems).
 """
 
 from __future__ import annotations
@@ -14,7 +20,20 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from .base import Context, Transcription, register
+from .base import Context, Transcription, piecewise, register
+
+
+def lagrange_basis(points: np.ndarray, s):
+    """[m_0(s), ..., m_{n-1}(s)], m_j(s) = prod_{i != j} (s - p_i) / (p_j - p_i), for a
+    number, an array or a symbol s."""
+    out = []
+    for j, pj in enumerate(points):
+        m = 1 + 0 * s
+        for i, pi in enumerate(points):
+            if i != j:
+                m = m * ((s - pi) / (pj - pi))
+        out.append(m)
+    return out
 
 
 def collocation_coefficients(degree: int, scheme: str) -> tuple[np.ndarray, ...]:
@@ -45,7 +64,14 @@ def collocation_coefficients(degree: int, scheme: str) -> tuple[np.ndarray, ...]
 
 @register("collocation")
 class Collocation(Transcription):
-    """Direct collocation with ``degree`` points of ``scheme`` ('legendre' or 'radau')."""
+    """Direct collocation with ``degree`` points of ``scheme`` ('legendre' or 'radau').
+
+    ``controls='points'`` puts the control at the collocation points, a polynomial on each
+    interval (the order of the scheme); ``'interval'`` holds it on each interval (what a
+    sampled plant does). The default (None) is 'points' for OCP solves and 'interval' for
+    MPC ('for_mpc'). ``path_at_collocation_points`` imposes the path constraints at the
+    collocation points as well as at the nodes.
+    """
 
     def __init__(
         self,
@@ -54,42 +80,79 @@ class Collocation(Transcription):
         degree: int = 3,
         scheme: str = "legendre",
         path_at_collocation_points: bool = False,
+        controls: str | None = None,
     ) -> None:
         super().__init__(N, grid)
         if scheme not in ("legendre", "radau"):
             raise ValueError(f"collocation scheme must be 'legendre' or 'radau', got {scheme!r}")
         if not isinstance(degree, (int, np.integer)) or not 1 <= degree <= 9:
             raise ValueError(f"collocation degree must be an integer from 1 to 9, got {degree!r}")
+        if controls not in (None, "points", "interval"):
+            raise ValueError(f"controls must be 'points' or 'interval', got {controls!r}")
         self.degree = int(degree)
         self.scheme = scheme
         self.path_at_collocation_points = path_at_collocation_points
+        self.controls = controls
         self._coef = collocation_coefficients(self.degree, scheme)
+
+    @property
+    def at_points(self) -> bool:
+        """Whether the control is a polynomial through the collocation points."""
+        return self.controls in (None, "points")
+
+    def for_mpc(self) -> Collocation:
+        return self.replace(controls="interval") if self.controls is None else self
 
     def build(self, ctx: Context) -> None:
         tau_c, C, D, B = self._coef
         d = self.degree
         sc = ca.DM(ctx.prob.x_scale)
+        start, end = lagrange_basis(tau_c[1:], 0.0), lagrange_basis(tau_c[1:], 1.0)
         x = ctx.initial_node()
         for k in range(ctx.N):
             t_k = ctx.tau(k, 0.0)
-            u = ctx.interval_control(k, x)
+            if self.at_points:
+                if k:
+                    ctx.stage()
+                U = [ctx.control(ctx.tau(k, tau_c[j])) for j in range(1, d + 1)]
+                u = sum(m * Uj for m, Uj in zip(start, U, strict=True))
+                ctx.path(x, u, t_k, first=k == 0)
+                ctx.coefficients.append(ca.horzcat(*U))
+            else:
+                u = ctx.interval_control(k, x)
+                U = [u] * d
             X = [x] + [ctx.state(ctx.tau(k, tau_c[j])) for j in range(1, d + 1)]
             h = ctx.h(k)
             eqs = []
             for j in range(1, d + 1):
                 tj = ctx.tau(k, tau_c[j])
                 xp = sum(C[r, j] * X[r] for r in range(d + 1))
-                eqs.append((h * ctx.dynamics(X[j], u, tj) - xp) / sc)
-                ctx.add_cost(h * B[j] * ctx.running_cost(X[j], u, tj))
+                eqs.append((h * ctx.dynamics(X[j], U[j - 1], tj) - xp) / sc)
+                ctx.add_cost(h * B[j] * ctx.running_cost(X[j], U[j - 1], tj))
                 if self.path_at_collocation_points:
-                    ctx.path(X[j], u, tj)
+                    ctx.path(X[j], U[j - 1], tj)
             ctx.b.constraint(ca.vertcat(*eqs), 0, 0, "colloc", t_k)
             ctx.node(x, u)
             ctx.fine(t_k, x, u)
             for j in range(1, d + 1):
                 if tau_c[j] < 1.0:
-                    ctx.fine(ctx.tau(k, tau_c[j]), X[j], u)
+                    ctx.fine(ctx.tau(k, tau_c[j]), X[j], U[j - 1])
             x_end = sum(D[r] * X[r] for r in range(d + 1))
             x = ctx.state(ctx.tau(k + 1, 0.0), defer=True)
             ctx.gap(x, x_end, ctx.tau(k + 1, 0.0))
-        ctx.terminal_stage(x, u)
+        u_end = sum(m * Uj for m, Uj in zip(end, U, strict=True)) if self.at_points else u
+        ctx.terminal_stage(x, u_end)
+
+    def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
+        """Held: the base's piecewise constant; at points: on the interval of tau, the
+        Lagrange polynomial through its control values in the local time s."""
+        if not self.at_points:
+            return super().control_expression(ctx, tau)
+        grid = ctx.grid
+        a = piecewise(tau, grid, ca.DM(grid[:-1]).T)
+        s = (tau - a) / piecewise(tau, grid, ca.DM(np.diff(grid)).T)
+        basis = lagrange_basis(self._coef[0][1:], s)
+        return sum(
+            piecewise(tau, grid, ca.horzcat(*[U[:, j] for U in ctx.coefficients])) * m
+            for j, m in enumerate(basis)
+        )
