@@ -19,6 +19,10 @@ EXACT_METHODS: dict[str, str] = {
 }
 
 
+#: relative HJB error estimate above which nmpc solve warns
+HJB_WARN = 0.02
+
+
 def _refuse(args: argparse.Namespace, method: str, flags: dict[str, object]) -> None:
     """A flag given for a method it does not apply to is an error naming the flag."""
     for flag, value in flags.items():
@@ -55,7 +59,19 @@ def solve_exact(ocp, args: argparse.Namespace, x0=None) -> int:
         )
         print(f"iterations  {sol.iterations} (converged: {sol.converged})")
         if x0 is not None:
-            print(f"V(x0)       {float(sol.value(x0)):.6g}")
+            value = float(sol.value(x0))
+            print(f"V(x0)       {value:.6g}")
+            if sol.error_estimate is not None:
+                rel = sol.error_estimate / max(abs(value), 1e-12)
+                print(
+                    f"error       {sol.error_estimate:.2g} ({100 * rel:.2g} %), estimated "
+                    "against the grid coarsened by 2"
+                )
+                if rel > HJB_WARN:
+                    print(
+                        f"warning     the error estimate exceeds {100 * HJB_WARN:g} % of V(x0): "
+                        "refine the grid (hjb:nodes=...) or choose the box (hjb:box=...)"
+                    )
         if args.plot:
             sol.plot(args.plot, title=f"{ocp.name}: HJB value function and policy")
             print(f"plot        {args.plot}")

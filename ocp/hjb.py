@@ -10,7 +10,10 @@ of the nodal values. ``scheme="euler"`` uses ``y = x + dt f(x, u)`` and
 ``l_dt = dt L(x, u)``; ``scheme="rk2"`` (default) uses Heun's foot
 ``y = x + dt/2 [f(x, u) + f(x + dt f(x, u), u)]`` and the trapezoidal cost
 ``l_dt = dt/2 [L(x, u) + L(y, u)]``. ``u`` ranges over a finite set of candidate controls
-(see ``control_box`` for a sampled box); ties pick the first candidate.
+(see ``control_box`` for a sampled box); ties pick the first candidate. A single control
+sampled uniformly is treated as the interval it samples: an interior minimum is refined by
+the parabola through its two neighbours (which removes the error of sampling u, about
+r (du / 2)^2 per unit time for a quadratic cost r u^2).
 
 Boundary: feet outside the grid are clamped (projected) onto the box, i.e. the value is
 extrapolated constantly across the boundary. The interpolation weights stay convex, so the
@@ -26,6 +29,7 @@ a sparse matrix and each Bellman update is a sparse product followed by a minimu
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -132,6 +136,36 @@ def _corners(grid: tuple[np.ndarray, ...], x: np.ndarray) -> tuple[np.ndarray, n
     return idx, w
 
 
+def _uniform_axis(controls: np.ndarray) -> float | None:
+    """The spacing of a single control axis sampled uniformly in increasing order (at least
+    3 values), else None: where the minimum over u may be refined between samples."""
+    if controls.shape[1] != 1 or controls.shape[0] < 3:
+        return None
+    d = np.diff(controls[:, 0])
+    return float(d[0]) if d[0] > 0 and np.allclose(d, d[0], rtol=1e-9, atol=0) else None
+
+
+def _minimum(Q: np.ndarray, du: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """min over the candidates (rows) of Q for each node (column), and the minimising
+    offset in samples. With a uniform control axis (spacing ``du``) an interior minimum
+    Q_j is refined by the parabola through Q_j-1, Q_j, Q_j+1: its vertex lies
+    (Q_j-1 - Q_j+1) / (2 c) samples from u_j and drops Q_j by (Q_j+1 - Q_j-1)^2 / (8 c),
+    c = Q_j+1 - 2 Q_j + Q_j-1 > 0 (the control set is then the interval, not the samples)."""
+    best = np.argmin(Q, axis=0)
+    cols = np.arange(Q.shape[1])
+    value = Q[best, cols]
+    if du is None:
+        return value, best.astype(float)
+    j = np.clip(best, 1, Q.shape[0] - 2)
+    qm, q0, qp = Q[j - 1, cols], Q[j, cols], Q[j + 1, cols]
+    c = qp - 2 * q0 + qm
+    inner = (best == j) & (c > 0) & np.isfinite(c)
+    c = np.where(inner, c, 1.0)
+    shift = np.where(inner, (qm - qp) / (2 * c), 0.0)
+    drop = np.where(inner, (qp - qm) ** 2 / (8 * c), 0.0)
+    return value - drop, best + shift
+
+
 def _interpolate(grid: tuple[np.ndarray, ...], values: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Multilinear interpolant of the flat nodal ``values`` at points ``x`` ``(M, n)``."""
     idx, w = _corners(grid, x)
@@ -176,6 +210,8 @@ class HJBSolution:
     ``t_k = k dt`` and ``history[k]`` the nodal ``V(., t_k)``; both are ``None`` for
     stationary (minimum-time) problems. ``iterations`` counts Bellman updates and
     ``converged`` tells whether the fixed-point iteration met its tolerance.
+    ``error_estimate`` is |V(x0) - V_2h(x0)| against the grid coarsened by 2, where
+    'solve_ocp' computed it.
     """
 
     grid: tuple[np.ndarray, ...]
@@ -187,6 +223,7 @@ class HJBSolution:
     iterations: int
     converged: bool
     _step: _Step = field(repr=False)
+    error_estimate: float | None = None
 
     def _points(self, x: ArrayLike) -> tuple[np.ndarray, tuple[int, ...]]:
         x = np.asarray(x, dtype=float)
@@ -222,8 +259,11 @@ class HJBSolution:
         feet, costs = self._step(pts)
         p, M, n = feet.shape
         V_next = _interpolate(self.grid, self._nodal(t + self.dt), feet.reshape(-1, n))
-        best = np.argmin(costs + V_next.reshape(p, M), axis=0)
-        return self.controls[best].reshape(*batch, -1)
+        du = _uniform_axis(self.controls)
+        _, best = _minimum(costs + V_next.reshape(p, M), du)
+        if du is None:
+            return self.controls[best.astype(int)].reshape(*batch, -1)
+        return (self.controls[0, 0] + du * best).reshape(*batch, 1)
 
     def plot(self, path: str | None = None, title: str | None = None):
         """The value function V(x, 0) and the policy's first control u(x, 0) on the grid (for
@@ -337,8 +377,9 @@ def solve_finite_horizon(
     else:
         E = _vectorised(terminal_cost, "terminal_cost", (len(axes),))
         history[K] = _evaluate(E, "terminal_cost", (N,), nodes)
+    du = _uniform_axis(u)
     for k in range(K - 1, -1, -1):
-        history[k] = (costs + W @ history[k + 1]).reshape(p, N).min(axis=0)
+        history[k] = _minimum((costs + W @ history[k + 1]).reshape(p, N), du)[0]
     history = history.reshape(K + 1, *shape)
     return HJBSolution(
         grid=axes,
@@ -381,8 +422,9 @@ def solve_min_time(
         raise ValueError("the target contains no grid node: enlarge it or refine the grid")
     V = np.zeros(N)
     iterations, converged = 0, False
+    du = _uniform_axis(u)
     while not converged and iterations < max_iter:
-        V_new = np.minimum(max_time, (costs + W @ V).reshape(p, N).min(axis=0))
+        V_new = np.minimum(max_time, _minimum((costs + W @ V).reshape(p, N), du)[0])
         V_new[inside] = 0.0
         converged = bool(np.max(np.abs(V_new - V)) <= tol)
         V, iterations = V_new, iterations + 1
@@ -400,26 +442,39 @@ def solve_min_time(
     )
 
 
+#: default nodes per axis by the number of states (the work grows like nodes^n)
+DEFAULT_NODES = {1: 401, 2: 101, 3: 41}
+
+
 def solve_ocp(
     ocp,
-    nodes: int = 101,
+    nodes: int | None = None,
     box: Sequence[tuple[float, float]] | None = None,
     controls: int = 21,
-    dt: float = 0.02,
-    target_radius: float = 0.05,
+    dt: float | None = None,
+    target_radius: float | None = None,
+    error_estimate: bool = True,
 ) -> HJBSolution:
     """The HJB equation of a DSL ``OCP`` with 1 to 3 states and bounded controls.
 
     A free-final-time OCP whose cost is E = T and whose endpoint fixes the state becomes a
-    minimum-time problem with the target |x - x_f|_inf <= ``target_radius``; a fixed-horizon
-    OCP keeps its running cost L and terminal cost E. The grid has ``nodes`` per axis over
-    ``box`` (default: the state bounds where finite, else 3 max(|x0|, 1) about 0) and the
-    control box is sampled with ``controls`` values per axis. Raises ``ValueError`` naming
-    why an OCP is out of reach (too many states, unbounded controls, path constraints).
+    minimum-time problem with the target |x - x_f|_inf <= ``target_radius`` (default 1.5
+    grid spacings per axis, so that the target holds nodes); a fixed-horizon OCP keeps its
+    running cost L and terminal cost E. The grid has ``nodes`` per axis (default 401, 101,
+    41 for 1, 2, 3 states) over ``box`` (default: the state bounds where finite, else
+    3 max(|x0|, 1) about 0) and the control box is sampled with ``controls`` values per
+    axis. The time step follows the grid: dt = 2 min_d dx_d / v_d, v_d the largest speed
+    |f_d(x0, u)| over the sampled controls (over all nodes without x0), so that the feet
+    move about two cells per step where the solution starts. With ``error_estimate`` and a
+    fixed x0 the same rules are applied on the grid coarsened by 2 (half the nodes, twice
+    dt) and |V(x0) - V_2h(x0)| is stored as 'error_estimate' (for a first-order scheme, an
+    estimate of the error of V(x0)). Raises ``ValueError`` naming why an OCP is out of
+    reach (too many states, unbounded controls, path constraints).
     """
     from .problem import OCP
 
     pr = ocp.compile() if isinstance(ocp, OCP) else ocp
+    nodes = DEFAULT_NODES.get(pr.nx, 101) if nodes is None else nodes
     if not 1 <= pr.nx <= 3:
         raise ValueError(
             f"HJB on a grid handles 1 to 3 states; {pr.name!r} has {pr.nx} "
@@ -429,6 +484,8 @@ def solve_ocp(
         raise ValueError("HJB needs bounded controls to sample the control set")
     if pr.h.numel_out(0):
         raise ValueError("HJB on a grid does not handle path constraints here")
+    if not (isinstance(nodes, (int, np.integer)) and nodes >= 3):
+        raise ValueError(f"nodes must be an integer of at least 3, got {nodes!r}")
     p = pr.parameter_vector()
     if box is None:
         span = 3 * max(1.0, float(np.max(np.abs(pr.x0)))) if pr.x0 is not None else 3.0
@@ -436,23 +493,60 @@ def solve_ocp(
             (lo if np.isfinite(lo) else -span, hi if np.isfinite(hi) else span)
             for lo, hi in zip(pr.x_lb, pr.x_ub, strict=True)
         ]
-    grid = [np.linspace(lo, hi, nodes) for lo, hi in box]
     U = control_box(pr.u_lb, pr.u_ub, controls)
     x, u = ca.SX.sym("x", pr.nx), ca.SX.sym("u", pr.nu)
     r = np.zeros(pr.nr)
     f = ca.Function("f", [x, u], [pr.f(x, u, p, 0.0, r)])
+
+    def one(n: int, dt_scale: float) -> HJBSolution:
+        grid = [np.linspace(lo, hi, n) for lo, hi in box]
+        dx = np.array([g[1] - g[0] for g in grid])
+        step = dt_scale * (_grid_dt(f, grid, dx, U, pr.x0) if dt is None else dt)
+        radius = 1.5 * dx if target_radius is None else np.full(pr.nx, float(target_radius))
+        return _solve_on_grid(pr, p, f, x, u, r, grid, U, step, radius)
+
+    sol = one(nodes, 1.0)
+    if error_estimate and pr.x0 is not None and nodes >= 5:
+        coarse = one((nodes - 1) // 2 + 1, 2.0)
+        estimate = abs(float(sol.value(pr.x0)) - float(coarse.value(pr.x0)))
+        sol = dataclasses.replace(sol, error_estimate=estimate)
+    return sol
+
+
+def _grid_dt(f, grid, dx: np.ndarray, U: np.ndarray, x0) -> float:
+    """2 min_d dx_d / v_d, v_d the largest |f_d| over the controls at x0 (else the nodes)."""
+    pts = (
+        np.asarray(x0, float).reshape(1, -1)
+        if x0 is not None
+        else np.stack(np.meshgrid(*grid, indexing="ij"), axis=-1).reshape(-1, len(grid))
+    )
+    fv = _vectorised(f, "dynamics", (len(grid), U.shape[1]))
+    speed = np.max([np.max(np.abs(fv(pts, uj)), axis=0) for uj in U], axis=0)
+    moving = speed > 0
+    if not moving.any():
+        return float(2 * np.min(dx))
+    return float(2 * np.min(dx[moving] / speed[moving]))
+
+
+def _solve_on_grid(pr, p, f, x, u, r, grid, U, dt, radius) -> HJBSolution:
+    """Minimum time to a fixed state, or the fixed-horizon problem, on one grid."""
     if pr.free_final_time:
         T = ca.SX.sym("T")
         E = pr.E(x, p, T, r)
         if (
             pr.x_final is None
+            or np.isnan(pr.x_final).any()
             or not ca.is_equal(ca.simplify(E - T), ca.SX(0))
             or not (pr.L(x, u, p, 0.0, r).is_zero())
         ):
             raise ValueError("HJB handles free final time only as minimum time to a fixed state")
         xf = pr.x_final
         return solve_min_time(
-            f, grid, U, dt=dt, target=lambda xs: np.all(np.abs(xs - xf) <= target_radius, axis=-1)
+            f,
+            grid,
+            U,
+            dt=dt,
+            target=lambda xs: np.all(np.abs(xs - xf) <= radius + 1e-12, axis=-1),
         )
     L = ca.Function("L", [x, u], [pr.L(x, u, p, 0.0, r) + pr.l(x, u, p, 0.0, r) / dt])
     E = ca.Function("E", [x], [pr.E(x, p, float(pr.time), r)])
