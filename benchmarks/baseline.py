@@ -148,7 +148,7 @@ def nlp_size(nlp: dict) -> dict:
     """Variables, constraints and nonzeros of the constraint Jacobian and of the (full,
     symmetric) Hessian of the Lagrangian f + lam' g."""
     w, g, f = nlp["x"], nlp["g"], nlp["f"]
-    lam = ca.SX.sym("lam", g.shape[0])
+    lam = type(g).sym("lam", g.shape[0])  # MX for the single-shooting family
     return {
         "variables": int(w.shape[0]),
         "constraints": int(g.shape[0]),

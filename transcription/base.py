@@ -139,10 +139,15 @@ class Transcription(ABC):
         ]
         return f"{type(self).__name__}({', '.join(opts)})"
 
+    @property
+    def symbols(self) -> type:
+        """The CasADi symbol type of the NLP: ca.SX, or ca.MX for a chain of function calls."""
+        return ca.SX
+
     def transcribe(self, ocp: OCP | CompiledOCP) -> NLP:
         """Build the NLP of ``ocp`` on this transcription's grid."""
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
-        ctx = Context(prob, self.grid)
+        ctx = Context(prob, self.grid, self.symbols)
         self.build(ctx)
         return ctx.finish(self)
 
@@ -164,6 +169,19 @@ class Transcription(ABC):
         return None
 
 
+def lagrangian_hessian(w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX) -> ca.Function:
+    """(x, p, lam_f, lam_g) -> triu(d/dw grad_w (lam_f f + lam_g' g)), nlpsol's 'hess_lag'."""
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+    H = ca.jacobian(ca.gradient(lam_f * f + ca.dot(lam_g, g), w), w)
+    return ca.Function(
+        "hess_lag",
+        [w, p, lam_f, lam_g],
+        [ca.triu(H)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )
+
+
 def piecewise(tau, grid: np.ndarray, values):
     """The columns of ``values`` (n x N, SX or MX) as a function constant on the intervals
     [grid_k, grid_k+1): v_0 + sum_k (v_k - v_k-1) [tau >= grid_k], k = 1..N-1."""
@@ -176,18 +194,19 @@ def piecewise(tau, grid: np.ndarray, values):
 class Context:
     """Shared building blocks for a transcription of one compiled OCP."""
 
-    def __init__(self, prob: CompiledOCP, grid: np.ndarray) -> None:
+    def __init__(self, prob: CompiledOCP, grid: np.ndarray, sym: type = ca.SX) -> None:
         self.prob = prob
         self.grid = grid
         self.N = len(grid) - 1
-        self.b = NLPBuilder()
-        self.t0 = ca.SX.sym("t0")
+        self.sym = sym
+        self.b = NLPBuilder(sym)
+        self.t0 = sym.sym("t0")
         self.x0 = (
-            ca.SX.sym("x0", prob.nx)
+            sym.sym("x0", prob.nx)
             if prob.x0_parametric
             else ca.DM(prob.x0 if prob.x0 is not None else np.zeros(prob.nx))
         )
-        self.p = ca.SX.sym("p", prob.np_)
+        self.p = sym.sym("p", prob.np_)
         self._refs: dict[float, ca.SX] = {}
         self.T: ca.SX | float
         self.T_index: int | None = None
@@ -232,7 +251,7 @@ class Context:
         """The reference r(t0 + T tau) as a parameter sampled at solve time."""
         key = round(float(tau), 12)
         if key not in self._refs:
-            self._refs[key] = ca.SX.sym(f"r_{len(self._refs)}", self.prob.nr)
+            self._refs[key] = self.sym.sym(f"r_{len(self._refs)}", self.prob.nr)
         return self._refs[key]
 
     # -- variables -------------------------------------------------------------------------
@@ -307,17 +326,6 @@ class Context:
         self.fine_points.append((tau, x, u))
 
     # -- problem functions at a point --------------------------------------------------------
-    def rhs(self, k: int, u_at: Callable[[float], ca.SX]) -> Callable:
-        """F(x, s) = [f; L] at the point s of interval k, with u = u_at(s)."""
-        pr = self.prob
-
-        def F(x: ca.SX, s: float) -> tuple[ca.SX, ca.SX]:
-            tau = self.tau(k, s)
-            t, r, u = self.time(tau), self.reference(tau), u_at(s)
-            return pr.f(x, u, self.p, t, r), pr.L(x, u, self.p, t, r)
-
-        return F
-
     def dynamics(self, x: ca.SX, u: ca.SX, tau: float) -> ca.SX:
         return self.prob.f(x, u, self.p, self.time(tau), self.reference(tau))
 
@@ -382,7 +390,7 @@ class Context:
         if pr.x0_parametric:
             parts["x0"] = self.x0
         parts["p"] = self.p
-        parts["r"] = ca.vertcat(*refs) if refs else ca.SX(0, 1)
+        parts["r"] = ca.vertcat(*refs) if refs else self.sym(0, 1)
         slices, i = {}, 0
         for name, sym in parts.items():
             slices[name] = slice(i, i + sym.shape[0])
@@ -414,7 +422,7 @@ class Context:
             ["w", "p"],
             ["t", "x", "u"],
         )
-        tau = ca.SX.sym("tau")
+        tau = self.sym.sym("tau")
         control = ca.Function("control", [w, P, tau], [method.control_expression(self, tau)])
         dtau = float(self.grid[1] - self.grid[0])
         plain = [s for s in b.w_slots if s.kind != "coef"]
@@ -448,5 +456,6 @@ class Context:
             shift_g=shift_matrix(b.g_slots, g.shape[0], dtau),
             T_index=self.T_index,
             T_scale=self.T_scale,
+            hess_lag=lagrangian_hessian(w, P, b.cost, g) if self.sym is ca.MX else None,
         )
         return nlp

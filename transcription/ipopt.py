@@ -66,7 +66,10 @@ class IpoptSolver:
         self.nlp = nlp
         start = time.perf_counter()
         problem = {"x": nlp.w, "f": nlp.f, "g": nlp.g, "p": nlp.p}
-        self.solver = ca.nlpsol("nmpc", "ipopt", problem, solver_options(options, verbose))
+        opts = solver_options(options, verbose)
+        if nlp.hess_lag is not None and not opts.get("expand"):
+            opts["hess_lag"] = nlp.hess_lag
+        self.solver = ca.nlpsol("nmpc", "ipopt", problem, opts)
         self.build_time = time.perf_counter() - start
 
     def solve(

@@ -7,6 +7,10 @@ interval k, the last stage the terminal node), so ``stages`` gives each stage's 
 g, as structure-exploiting solvers need. Every block carries a *slot*: what it is (state,
 control, slack, coefficient, time) and the normalised horizon time tau in [0, 1] it belongs
 to. Slots give the initial guess, the warm-start shift and the map back to trajectories.
+The symbols are CasADi SX (expanded scalar graphs, the fastest to evaluate and to
+differentiate into sparse Hessians), except for the single-shooting family, whose NLP is MX:
+its integration chain is a sequence of calls of one SX function per interval, so the build
+grows about linearly in N where an expanded SX chain builds a dense exact Hessian in N^2.
 """
 
 from __future__ import annotations
@@ -45,7 +49,10 @@ class NLP:
     the interval starts (nu x N); ``fine(w, p)`` the same on the backend's fine grid;
     ``control(w, p, tau)`` the control at any normalised time. ``w0`` is the default guess
     (states filled in at solve time from x0). ``method`` and ``prob`` are the transcription
-    and the compiled OCP it came from.
+    and the compiled OCP it came from. ``hess_lag``, for MX NLPs, is the upper triangle of the
+    Hessian of the Lagrangian lam_f f + lam_g' g as the Jacobian of its gradient (nlpsol's
+    'hess_lag' option): for the dense Hessian of single shooting this builds several times
+    faster than nlpsol's symmetric (star-coloured) default.
     """
 
     w: ca.SX
@@ -73,6 +80,7 @@ class NLP:
     shift_g: sp.csr_matrix = field(repr=False, default=None)
     T_index: int | None = None
     T_scale: float = 1.0
+    hess_lag: ca.Function | None = field(repr=False, default=None)
 
     @property
     def state_slots(self) -> tuple[np.ndarray, np.ndarray]:
@@ -93,9 +101,11 @@ class NLP:
 
 
 class NLPBuilder:
-    """Collects variables and constraints stage by stage."""
+    """Collects variables and constraints stage by stage, as symbols of ``sym`` (ca.SX, or
+    ca.MX for the chains of single shooting)."""
 
-    def __init__(self) -> None:
+    def __init__(self, sym: type = ca.SX) -> None:
+        self.sym = sym
         self.w: list[ca.SX] = []
         self.lbw: list[np.ndarray] = []
         self.ubw: list[np.ndarray] = []
@@ -110,7 +120,7 @@ class NLPBuilder:
         self.ng = 0
         self._stage_start = (0, 0)
         self._deferred: list[tuple] = []
-        self.cost: ca.SX = ca.SX(0)
+        self.cost = sym(0)
 
     def stage(self) -> None:
         """Close the current stage (if any) and open the next one.
@@ -142,7 +152,7 @@ class NLPBuilder:
         defer: bool = False,
     ) -> ca.SX:
         """Append ``n`` variables, scaled: the NLP sees w = v / scale; returns v."""
-        sym = ca.SX.sym(name, n)
+        sym = self.sym.sym(name, n)
         scale = np.broadcast_to(np.asarray(scale, float), n)
         args = (sym, lb, ub, scale, kind, tau, guess)
         if defer:
@@ -182,7 +192,7 @@ class NLPBuilder:
             cat(self.lbw),
             cat(self.ubw),
             cat(self.w0),
-            ca.vertcat(*self.g) if self.g else ca.SX(0, 1),
+            ca.vertcat(*self.g) if self.g else self.sym(0, 1),
             cat(self.lbg),
             cat(self.ubg),
         )

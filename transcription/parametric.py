@@ -35,13 +35,28 @@ def basis_values(sigma, order: int, basis: str):
     return T[: order + 1]
 
 
+def default_segments(N: int) -> int:
+    """N / m for m the largest divisor of N not above 5: segments of about five intervals."""
+    return N // max(m for m in range(1, 6) if N % m == 0)
+
+
 @register("polynomial")
 class PolynomialControl(Transcription):
     """Controls as polynomials of ``order`` on ``segments`` pieces, states by RK integration.
 
-    ``N`` is the number of integration intervals and must be a multiple of ``segments``.
-    ``shooting='multiple'`` adds the states at the segment starts as variables with gap
-    constraints (better conditioned for unstable systems and long horizons).
+    ``N`` is the number of integration intervals and must be a multiple of ``segments``;
+    by default each segment spans the largest divisor of N not above 5 intervals (10
+    segments at N = 50). ``shooting='multiple'`` adds the states at the segment starts as
+    variables with gap constraints (better conditioned for unstable systems and long
+    horizons). Single shooting builds an MX NLP (one call of the interval's SX function per
+    interval, see 'symbols').
+
+    Why the default follows N: one cubic over the whole horizon (the former default,
+    segments=1) has 4 coefficients for the 4 endpoint conditions of the cart-pole swing-up
+    (P1), and no cubic reaches them at all: Ipopt reports the problem infeasible for either
+    basis, from random starting coefficients and with force limits up to 1000 N, so neither
+    the conditioning of the basis, the initial coefficients nor the integration (RK4 at
+    N = 50, accurate to 5e-3) is the cause; the family is too small.
     """
 
     def __init__(
@@ -49,7 +64,7 @@ class PolynomialControl(Transcription):
         N: int = 50,
         grid: Sequence[float] | None = None,
         order: int = 3,
-        segments: int = 1,
+        segments: int | None = None,
         basis: str = "bernstein",
         integrator: RungeKutta | str = "rk4",
         substeps: int = 1,
@@ -63,22 +78,28 @@ class PolynomialControl(Transcription):
             raise ValueError(f"basis must be 'bernstein' or 'chebyshev', got {basis!r}")
         if not isinstance(order, (int, np.integer)) or order < 0:
             raise ValueError(f"polynomial order must be a non-negative integer, got {order!r}")
-        if not isinstance(segments, (int, np.integer)) or segments < 1:
+        if segments is not None and (not isinstance(segments, (int, np.integer)) or segments < 1):
             raise ValueError(f"segments must be a positive integer, got {segments!r}")
-        if self.N % segments:
+        if segments is not None and self.N % segments:
             raise ValueError(
                 f"N = {self.N} integration intervals must be a multiple of segments = {segments}"
             )
         self.order = int(order)
-        self.segments = int(segments)
+        self.segments = segments
+        self._nseg = int(segments) if segments is not None else default_segments(self.N)
         self.basis = basis
         self.integrator = integrator
         self.substeps = substeps
         self._rk = as_integrator(integrator, substeps)
 
     @property
+    def symbols(self) -> type:
+        """MX for single shooting (a chain of interval calls), SX for multiple shooting."""
+        return ca.MX if self.shooting == "single" else ca.SX
+
+    @property
     def _per_segment(self) -> int:
-        return self.N // self.segments
+        return self.N // self._nseg
 
     def _segment_bounds(self, j: int) -> tuple[float, float]:
         m = self._per_segment
@@ -101,7 +122,8 @@ class PolynomialControl(Transcription):
         if not bernstein:
             guess[0] = pr.u_guess
         multiple = self.shooting == "multiple"
-        for j in range(self.segments):
+        chain = self._rk.chain(ctx)
+        for j in range(self._nseg):
             ctx.stage()
             if j == 0 and multiple:
                 x = ctx.state(0.0, free=ctx.x0_given)
@@ -134,7 +156,9 @@ class PolynomialControl(Transcription):
                 if not bernstein:
                     for s in self._rk.fractions():
                         ctx.b.constraint(u_at(s), pr.u_lb, pr.u_ub, "ub", ctx.tau(k, s))
-                x_next, q, subs = self._rk.step(ctx.rhs(k, u_at), x, ctx.h(k))
+                sig = [(ctx.tau(k, float(s)) - a) / (b - a) for s in chain.fractions]
+                B = np.array(basis_values(np.array(sig), self.order, self.basis))
+                x_next, q, subs = chain.across(k, x, A, B.reshape(n1, -1))
                 ctx.add_cost(q)
                 ctx.node(x, u_at(0.0))
                 ctx.fine(tk, x, u_at(0.0))
@@ -155,14 +179,14 @@ class PolynomialControl(Transcription):
             a, b = self._segment_bounds(j)
             pieces.append(self._u(A, (tau - a) / (b - a)))
         u = pieces[-1]
-        for j in range(self.segments - 2, -1, -1):
+        for j in range(self._nseg - 2, -1, -1):
             u = ca.if_else(tau < self._segment_bounds(j)[1], pieces[j], u)
         return u
 
     def coefficient_shift(self, ctx: Context) -> sp.csr_matrix:
         """alpha' fitted (least squares on 2(n+1) points per segment) so that
         u(tau; alpha') = u(tau + dtau; alpha), holding u beyond the horizon end."""
-        n1, nseg = self.order + 1, self.segments
+        n1, nseg = self.order + 1, self._nseg
         dtau = float(self.grid[1] - self.grid[0])
         sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(2 * n1) + 0.5) / (2 * n1))
         fit = np.linalg.pinv(np.array(basis_values(sig, self.order, self.basis)).T)
@@ -189,25 +213,26 @@ class PolynomialControl(Transcription):
         sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(2 * n1) + 0.5) / (2 * n1))
         fit = np.linalg.pinv(np.array(basis_values(sig, self.order, self.basis)).T)
         out = []
-        for j in range(self.segments):
+        for j in range(self._nseg):
             a, b = self._segment_bounds(j)
             out.append(fit @ u_of_tau(a + sig * (b - a)))
         return np.array(out)
 
     @property
     def _breaks(self) -> np.ndarray:
-        return np.array([self._segment_bounds(j)[0] for j in range(self.segments)] + [1.0])
+        return np.array([self._segment_bounds(j)[0] for j in range(self._nseg)] + [1.0])
 
 
 @register("piecewise_constant")
 class PiecewiseConstant(PolynomialControl):
-    """Controls constant on each of ``segments`` pieces (k segments), states by RK."""
+    """Controls constant on each of ``segments`` pieces (k segments), states by RK; the
+    default segments follow N as for 'polynomial' (10 at N = 50)."""
 
     def __init__(
         self,
         N: int = 50,
         grid: Sequence[float] | None = None,
-        segments: int = 10,
+        segments: int | None = None,
         integrator: RungeKutta | str = "rk4",
         substeps: int = 1,
     ) -> None:

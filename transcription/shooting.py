@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import casadi as ca
+import numpy as np
+
 from .base import Context, Transcription, register
 from .integrators import RungeKutta, as_integrator
 
@@ -27,9 +30,9 @@ class _Shooting(Transcription):
         self.substeps = substeps
         self._rk = as_integrator(integrator, substeps)
 
-    def _interval(self, ctx: Context, k: int, xk, uk):
+    def _interval(self, ctx: Context, chain, k: int, xk, uk):
         """Integrate interval k; record its node and fine points; add its cost."""
-        x_next, q, subs = self._rk.step(ctx.rhs(k, lambda s: uk), xk, ctx.h(k))
+        x_next, q, subs = chain.across(k, xk, uk, np.ones((1, chain.fractions.size)))
         ctx.add_cost(q)
         ctx.node(xk, uk)
         ctx.fine(ctx.tau(k, 0.0), xk, uk)
@@ -40,9 +43,15 @@ class _Shooting(Transcription):
 
 @register("single_shooting")
 class SingleShooting(_Shooting):
-    """Controls as variables, states by integration from x0 (state bounds as constraints)."""
+    """Controls as variables, states by integration from x0 (state bounds as constraints).
+
+    The NLP is MX: one call of the interval's SX function per interval (see 'symbols').
+    """
+
+    symbols = ca.MX
 
     def build(self, ctx: Context) -> None:
+        chain = self._rk.chain(ctx)
         ctx.stage()
         x = ctx.x0
         if ctx.prob.x0 is None and not ctx.prob.x0_parametric:
@@ -53,7 +62,7 @@ class SingleShooting(_Shooting):
                 ctx.state_bounds(x, ctx.tau(k, 0.0))
             u = ctx.control(ctx.tau(k, 0.0))
             ctx.path(x, u, ctx.tau(k, 0.0), first=k == 0)
-            x = self._interval(ctx, k, x, u)
+            x = self._interval(ctx, chain, k, x, u)
         ctx.terminal_stage(x, u)
         ctx.state_bounds(x, 1.0)
 
@@ -63,10 +72,11 @@ class MultipleShooting(_Shooting):
     """States and controls at the nodes, with gap constraints between intervals."""
 
     def build(self, ctx: Context) -> None:
+        chain = self._rk.chain(ctx)
         x = ctx.initial_node()
         for k in range(ctx.N):
             u = ctx.interval_control(k, x)
-            x_end = self._interval(ctx, k, x, u)
+            x_end = self._interval(ctx, chain, k, x, u)
             x = ctx.state(ctx.tau(k + 1, 0.0), defer=True)
             ctx.gap(x, x_end, ctx.tau(k + 1, 0.0))
         ctx.terminal_stage(x, u)
