@@ -65,3 +65,43 @@ def resimulate(sol: Solution, points_per_interval: int = 10, rtol: float = 1e-10
     bx = np.maximum(x_all - pr.x_ub, pr.x_lb - x_all)
     viol = max(viol, float(np.max(bx, initial=0.0)))
     return Resimulation(t_all, x_all, float(np.max(np.abs(x - sol.x[-1]))), viol)
+
+
+def interval_errors(sol: Solution, rtol: float = 1e-10) -> np.ndarray:
+    """The local error of each interval k: x' = f(x, u*(t), p, t) integrated accurately
+    from the solution's node state x_k over [t_k, t_k+1] against its x_k+1, as
+    max_i |x_sim,i(t_k+1) - x_k+1,i| / (1 + max_t |x_i(t)|) (Betts' relative-absolute error).
+
+    All intervals are integrated at once, as one system in the local time s in [0, 1]
+    (dx_k/ds = h_k f), with DOP853. The control on each interval is its interpolant at 10
+    Chebyshev points inside the interval, exact for the backends' polynomials of degree up
+    to 9 (held, collocation, 'polynomial' up to order 9).
+    """
+    nlp = sol.nlp
+    pr = nlp.prob
+    pv = sol.p[nlp.param_slices["p"]]
+    N, nx = len(sol.t) - 1, pr.nx
+    t0, T = sol.t[0], sol.T
+    tau0, dtau = sol.t_tau[:-1], np.diff(sol.t_tau)
+    f = pr.f.map(N)
+    n = 10
+    sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(n) + 0.5) / n)
+    taus = (tau0[:, None] + sig[None, :] * dtau[:, None]).ravel()
+    samples = np.array(nlp.control.map(taus.size)(sol.result.w, sol.p, taus.reshape(1, -1)))
+    V = np.polynomial.chebyshev.chebvander(2 * sig - 1, n - 1)
+    C = np.linalg.solve(V, samples.T.reshape(N, n, pr.nu))  # (N, n, nu) coefficients
+
+    def rhs(s: float, z: np.ndarray) -> np.ndarray:
+        s = float(np.clip(s, 0.0, 1.0))
+        t = t0 + T * (tau0 + s * dtau)
+        basis = np.polynomial.chebyshev.chebvander(np.array([2 * s - 1]), n - 1)[0]
+        U = np.einsum("j,kju->uk", basis, C)
+        R = pr.reference_samples(t).T if pr.nr else np.zeros((0, N))
+        X = z.reshape(N, nx).T
+        F = np.array(f(X, U, np.tile(pv[:, None], N), t.reshape(1, -1), R))
+        return (F * (T * dtau)).T.ravel()
+
+    out = solve_ivp(rhs, (0.0, 1.0), sol.x[:-1].ravel(), method="DOP853", rtol=rtol, atol=rtol)
+    end = out.y[:, -1].reshape(N, nx)
+    scale = 1.0 + np.max(np.abs(sol.x_fine), axis=0)
+    return np.max(np.abs(end - sol.x[1:]) / scale, axis=1)
