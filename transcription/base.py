@@ -155,9 +155,13 @@ class Transcription(ABC):
     def build(self, ctx: Context) -> None:
         """Append the stages' variables and constraints and the cost to ``ctx``."""
 
-    def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
-        """u at normalised horizon time ``tau`` (default: held from the interval start)."""
-        return piecewise(tau, ctx.grid, ca.horzcat(*ctx.node_u))
+    #: the degree of the control in the local time of an interval (0: held)
+    control_degree: int = 0
+
+    def interval_controls(self, ctx: Context, s) -> ca.SX:
+        """The control at the local time s in [0, 1] of every interval, nu x N (default:
+        held from the interval start)."""
+        return ca.horzcat(*ctx.node_u)
 
     def for_mpc(self) -> Transcription:
         """The transcription a receding-horizon controller uses: this one, with any default
@@ -422,8 +426,13 @@ class Context:
             ["w", "p"],
             ["t", "x", "u"],
         )
-        tau = self.sym.sym("tau")
-        control = ca.Function("control", [w, P, tau], [method.control_expression(self, tau)])
+        tau, s = self.sym.sym("tau"), self.sym.sym("s")
+        grid = self.grid
+        local = (tau - piecewise(tau, grid, ca.DM(grid[:-1]).T)) / piecewise(
+            tau, grid, ca.DM(np.diff(grid)).T
+        )
+        pieces = ca.Function("pieces", [w, P, s], [method.interval_controls(self, s)])
+        control = ca.Function("control", [w, P, tau], [piecewise(tau, grid, pieces(w, P, local))])
         dtau = float(self.grid[1] - self.grid[0])
         plain = [s for s in b.w_slots if s.kind != "coef"]
         S_w = shift_matrix(plain, w.shape[0], dtau)
@@ -450,6 +459,8 @@ class Context:
             trajectory=trajectory,
             fine=fine,
             control=control,
+            interval_controls=pieces,
+            control_degree=method.control_degree,
             method=method,
             prob=pr,
             shift_w=S_w.tocsr(),

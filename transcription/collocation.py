@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from .base import Context, Transcription, piecewise, register
+from .base import Context, Transcription, register
 
 
 def lagrange_basis(points: np.ndarray, s):
@@ -108,6 +108,7 @@ class Collocation(Transcription):
         d = self.degree
         sc = ca.DM(ctx.prob.x_scale)
         start, end = lagrange_basis(tau_c[1:], 0.0), lagrange_basis(tau_c[1:], 1.0)
+        Cm, Dm = ca.DM(C[:, 1:]), ca.DM(D)
         x = ctx.initial_node()
         for k in range(ctx.N):
             t_k = ctx.tau(k, 0.0)
@@ -122,37 +123,37 @@ class Collocation(Transcription):
                 u = ctx.interval_control(k, x)
                 U = [u] * d
             X = [x] + [ctx.state(ctx.tau(k, tau_c[j])) for j in range(1, d + 1)]
+            Xm = ca.horzcat(*X)
+            XP = ca.mtimes(Xm, Cm)  # column j - 1: sum_r C[r, j] X_r
             h = ctx.h(k)
-            eqs = []
+            eqs, cost = [], 0
             for j in range(1, d + 1):
                 tj = ctx.tau(k, tau_c[j])
-                xp = sum(C[r, j] * X[r] for r in range(d + 1))
-                eqs.append((h * ctx.dynamics(X[j], U[j - 1], tj) - xp) / sc)
-                ctx.add_cost(h * B[j] * ctx.running_cost(X[j], U[j - 1], tj))
+                eqs.append((h * ctx.dynamics(X[j], U[j - 1], tj) - XP[:, j - 1]) / sc)
+                cost = cost + B[j] * ctx.running_cost(X[j], U[j - 1], tj)
                 if self.path_at_collocation_points:
                     ctx.path(X[j], U[j - 1], tj)
+            ctx.add_cost(h * cost)
             ctx.b.constraint(ca.vertcat(*eqs), 0, 0, "colloc", t_k)
             ctx.node(x, u)
             ctx.fine(t_k, x, u)
             for j in range(1, d + 1):
                 if tau_c[j] < 1.0:
                     ctx.fine(ctx.tau(k, tau_c[j]), X[j], U[j - 1])
-            x_end = sum(D[r] * X[r] for r in range(d + 1))
+            x_end = ca.mtimes(Xm, Dm)
             x = ctx.state(ctx.tau(k + 1, 0.0), defer=True)
             ctx.gap(x, x_end, ctx.tau(k + 1, 0.0))
         u_end = sum(m * Uj for m, Uj in zip(end, U, strict=True)) if self.at_points else u
         ctx.terminal_stage(x, u_end)
 
-    def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
-        """Held: the base's piecewise constant; at points: on the interval of tau, the
-        Lagrange polynomial through its control values in the local time s."""
+    @property
+    def control_degree(self) -> int:
+        return self.degree - 1 if self.at_points else 0
+
+    def interval_controls(self, ctx: Context, s) -> ca.SX:
+        """Held: the base's; at points: on each interval the Lagrange polynomial through
+        its control values, at the local time s."""
         if not self.at_points:
-            return super().control_expression(ctx, tau)
-        grid = ctx.grid
-        a = piecewise(tau, grid, ca.DM(grid[:-1]).T)
-        s = (tau - a) / piecewise(tau, grid, ca.DM(np.diff(grid)).T)
-        basis = lagrange_basis(self._coef[0][1:], s)
-        return sum(
-            piecewise(tau, grid, ca.horzcat(*[U[:, j] for U in ctx.coefficients])) * m
-            for j, m in enumerate(basis)
-        )
+            return super().interval_controls(ctx, s)
+        m = ca.vertcat(*lagrange_basis(self._coef[0][1:], s))
+        return ca.horzcat(*[ca.mtimes(U, m) for U in ctx.coefficients])

@@ -47,7 +47,9 @@ class NLP:
     is in ``param_slices``; ``reference_taus`` are the normalised times where references are
     sampled. ``trajectory(w, p)`` returns node times, node states (nx x N+1) and controls at
     the interval starts (nu x N); ``fine(w, p)`` the same on the backend's fine grid;
-    ``control(w, p, tau)`` the control at any normalised time. ``w0`` is the default guess
+    ``control(w, p, tau)`` the control at any normalised time, ``interval_controls(w, p, s)``
+    the control at the local time s of every interval (nu x N), a polynomial of degree
+    ``control_degree`` in s. ``w0`` is the default guess
     (states filled in at solve time from x0). ``method`` and ``prob`` are the transcription
     and the compiled OCP it came from. ``hess_lag``, for MX NLPs, is the upper triangle of the
     Hessian of the Lagrangian lam_f f + lam_g' g as the Jacobian of its gradient (nlpsol's
@@ -74,6 +76,8 @@ class NLP:
     trajectory: ca.Function
     fine: ca.Function
     control: ca.Function
+    interval_controls: ca.Function
+    control_degree: int
     method: object
     prob: object
     shift_w: sp.csr_matrix = field(repr=False, default=None)

@@ -173,15 +173,19 @@ class PolynomialControl(Transcription):
         if not multiple:
             ctx.state_bounds(x, 1.0)
 
-    def control_expression(self, ctx: Context, tau: ca.SX) -> ca.SX:
-        pieces = []
-        for j, A in enumerate(ctx.coefficients):
+    @property
+    def control_degree(self) -> int:
+        return self.order
+
+    def interval_controls(self, ctx: Context, s) -> ca.SX:
+        """On interval k of segment j, the segment's polynomial at its local time."""
+        out = []
+        for k in range(self.N):
+            j = k // self._per_segment
             a, b = self._segment_bounds(j)
-            pieces.append(self._u(A, (tau - a) / (b - a)))
-        u = pieces[-1]
-        for j in range(self._nseg - 2, -1, -1):
-            u = ca.if_else(tau < self._segment_bounds(j)[1], pieces[j], u)
-        return u
+            tau = float(self.grid[k]) + s * float(self.grid[k + 1] - self.grid[k])
+            out.append(self._u(ctx.coefficients[j], (tau - a) / (b - a)))
+        return ca.horzcat(*out)
 
     def coefficient_shift(self, ctx: Context) -> sp.csr_matrix:
         """alpha' fitted (least squares on 2(n+1) points per segment) so that

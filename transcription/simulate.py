@@ -29,11 +29,10 @@ def resimulate(sol: Solution, points_per_interval: int = 10, rtol: float = 1e-10
     nlp = sol.nlp
     pr = nlp.prob
     pv = sol.p[nlp.param_slices["p"]]
-    w = sol.result.w
     t0, T = sol.t[0], sol.T
 
     def u_of(t: float) -> np.ndarray:
-        return np.array(nlp.control(w, sol.p, (t - t0) / T)).ravel()
+        return sol.control(t)
 
     def r_of(t: float) -> np.ndarray:
         if not pr.nr:
@@ -73,9 +72,7 @@ def interval_errors(sol: Solution, rtol: float = 1e-10) -> np.ndarray:
     max_i |x_sim,i(t_k+1) - x_k+1,i| / (1 + max_t |x_i(t)|) (Betts' relative-absolute error).
 
     All intervals are integrated at once, as one system in the local time s in [0, 1]
-    (dx_k/ds = h_k f), with DOP853. The control on each interval is its interpolant at 10
-    Chebyshev points inside the interval, exact for the backends' polynomials of degree up
-    to 9 (held, collocation, 'polynomial' up to order 9).
+    (dx_k/ds = h_k f), with DOP853 and the exact control pieces of the Solution.
     """
     nlp = sol.nlp
     pr = nlp.prob
@@ -84,12 +81,8 @@ def interval_errors(sol: Solution, rtol: float = 1e-10) -> np.ndarray:
     t0, T = sol.t[0], sol.T
     tau0, dtau = sol.t_tau[:-1], np.diff(sol.t_tau)
     f = pr.f.map(N)
-    n = 10
-    sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(n) + 0.5) / n)
-    taus = (tau0[:, None] + sig[None, :] * dtau[:, None]).ravel()
-    samples = np.array(nlp.control.map(taus.size)(sol.result.w, sol.p, taus.reshape(1, -1)))
-    V = np.polynomial.chebyshev.chebvander(2 * sig - 1, n - 1)
-    C = np.linalg.solve(V, samples.T.reshape(N, n, pr.nu))  # (N, n, nu) coefficients
+    C = sol.control_pieces()
+    n = C.shape[1]
 
     def rhs(s: float, z: np.ndarray) -> np.ndarray:
         s = float(np.clip(s, 0.0, 1.0))

@@ -90,12 +90,30 @@ class Solution:
         return (self.t - self.t[0]) / self.T
 
     def control(self, t) -> np.ndarray:
-        """u(t), exactly as the backend parameterises it; shape (nu,) or (len(t), nu)."""
+        """u(t), exactly as the backend parameterises it (right-continuous at the nodes);
+        shape (nu,) or (len(t), nu)."""
         ts = np.atleast_1d(np.asarray(t, dtype=float))
+        grid = self.nlp.method.grid
         tau = np.clip((ts - self.t[0]) / self.T, 0.0, 1.0)
-        f = self.nlp.control.map(ts.size)
-        out = np.array(f(self.result.w, self.p, tau.reshape(1, -1))).T
+        k = np.clip(np.searchsorted(grid, tau, side="right") - 1, 0, grid.size - 2)
+        s = (tau - grid[k]) / (grid[k + 1] - grid[k])
+        C = self.control_pieces()
+        basis = np.polynomial.chebyshev.chebvander(2 * s - 1, C.shape[1] - 1)
+        out = np.einsum("mj,mju->mu", basis, C[k])
         return out[0] if np.ndim(t) == 0 else out
+
+    def control_pieces(self) -> np.ndarray:
+        """The control on each interval as Chebyshev coefficients in its local time s,
+        u_k(s) = sum_j C[k, j] T_j(2 s - 1), shape (N, n, nu) with n = the backend's control
+        degree + 1: interpolated at n Chebyshev points inside the interval, so exact."""
+        if "_pieces" not in self.__dict__:
+            n = self.nlp.control_degree + 1
+            sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(n) + 0.5) / n)
+            f = self.nlp.interval_controls
+            U = np.stack([np.array(f(self.result.w, self.p, si)).T for si in sig], axis=1)
+            V = np.polynomial.chebyshev.chebvander(2 * sig - 1, n - 1)
+            self.__dict__["_pieces"] = np.linalg.solve(V, U)  # (N, n, nu)
+        return self.__dict__["_pieces"]
 
     def state(self, t) -> np.ndarray:
         """x(t) by linear interpolation of the dense trajectory."""
