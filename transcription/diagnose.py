@@ -136,7 +136,10 @@ def _first(fn: ca.Function, args, name: str, where, i: int, t, X, U) -> str | No
     if not bad.size:
         return None
     j = int(bad[0])
-    entry = f"{name} entry {j} ({where.state(j)}')" if name == "dynamics" else f"{name} {j}"
+    if name == "dynamics":
+        entry = f"{name} entry {j} ({where.state(j)}')"
+    else:
+        entry = name if v.size == 1 and name != "path constraint" else f"{name} {j}"
     return f"{entry} is {v[j]:g} at {where.at(i, t, X, U)}"
 
 
