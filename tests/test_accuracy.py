@@ -74,7 +74,7 @@ def test_controls_at_the_points_converge_with_the_order_of_the_scheme(scheme, th
         held.append(abs(box.objective - J))
     print(f"\n{scheme}-3 objective errors at N = 5, 10, 20: points {errors}, held {held}")
     # measured: Legendre 4.0e-9, 6.2e-11, 9.8e-13 (orders 6.0, 6.0); Radau 3.0e-7, 9.3e-9,
-    # 2.9e-10 (5.0, 5.0); held 2.2e-2 ... 1.5e-3 (order 1.9-2.0) for both
+    # 2.9e-10 (5.0, 5.0); held 1.2e-2, 2.9e-3, 7.3e-4 (order 2.0) for both
     assert errors[-1] <= 1e-8
     np.testing.assert_allclose(orders(errors), theory, atol=0.3)
     np.testing.assert_allclose(orders(held), 2.0, atol=0.2)
