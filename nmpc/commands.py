@@ -12,7 +12,8 @@ import numpy as np
 EXACT_METHODS: dict[str, str] = {
     "hjb": "semi-Lagrangian HJB value iteration on a grid (nmpc.ocp.hjb): 1 to 3 states, "
     "bounded controls, no path constraints; a fixed horizon with a terminal cost, or "
-    "minimum time to a fixed final state",
+    "minimum time to a fixed final state; dt follows the grid, and an error estimate from "
+    "the grid coarsened by 2 is printed",
     "pontryagin": "the minimum principle as a boundary value problem (nmpc.ocp.pontryagin): "
     "a closed-form minimiser of H in u (quadratic, smooth convex or bang-bang), "
     "fixed initial state, no path constraints",

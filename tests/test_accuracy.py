@@ -8,6 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from test_transcriptions import riccati_cost
 
 from nmpc import MPC, ModelPlant, closed_loop
 from nmpc.ocp import OCP
@@ -44,18 +45,6 @@ def scalar_riccati():
     return out.sol
 
 
-def matrix_riccati_cost(meta) -> float:
-    A, B, Q, R, Qf, T, x0 = (meta[k] for k in ("A", "B", "Q", "R", "Qf", "T", "x0"))
-    n = A.shape[0]
-
-    def dre(t, p):
-        P = p.reshape(n, n)
-        return -(A.T @ P + P @ A - P @ B @ np.linalg.solve(R, B.T) @ P + Q).ravel()
-
-    P0 = solve_ivp(dre, (T, 0.0), Qf.ravel(), rtol=1e-13, atol=1e-13).y[:, -1].reshape(n, n)
-    return float(x0 @ P0 @ x0)
-
-
 def orders(errors) -> np.ndarray:
     """Observed orders log2(e_N / e_2N)."""
     e = np.asarray(errors)
@@ -84,7 +73,7 @@ def test_controls_at_the_points_converge_with_the_order_of_the_scheme(scheme, th
 @pytest.mark.parametrize(("scheme", "theory"), [("legendre", 6), ("radau", 5)])
 def test_the_order_holds_on_the_two_state_library_problem(scheme, theory):
     ocp = get_problem("linear_quadratic")
-    J = matrix_riccati_cost(ocp.meta)
+    J = riccati_cost(ocp.meta)
     errors = [
         abs(solve(ocp, "collocation", N=N, scheme=scheme, options=TIGHT).objective - J)
         for N in (5, 10, 20)
