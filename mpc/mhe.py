@@ -77,7 +77,7 @@ class MHE(Estimator):
         self.ekf = EKF(ocp, substeps=substeps, **model_options)
         super().__init__(ocp, **model_options)
         m = self.model
-        self.method = get_method(method, N=self.window)
+        self.method = get_method(method, N=self.window).for_mpc()  # one held control per period
         self.nlp = self.method.transcribe(self._window_ocp())
         u_slots = sorted((s for s in self.nlp.w_slots if s.kind == "u"), key=lambda s: s.tau)
         if len(u_slots) != self.window or any(

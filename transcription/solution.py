@@ -25,7 +25,10 @@ class Solution:
     x_fine, u_fine`` the backend's dense trajectory (RK substeps, collocation points).
     ``control(t)`` evaluates the control exactly (held, or the backend's polynomial) and
     ``state(t)`` interpolates the dense states linearly. ``constraint_violation`` is
-    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling.
+    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. ``objective`` is in the
+    user's sense (the maximised value after 'ocp.maximize'). ``message`` explains a failure
+    where it can (the first NaN or inf, see nmpc.transcription.diagnose); ``refinement``
+    lists the passes of an automatic mesh refinement (see nmpc.transcription.refine).
     """
 
     method: str
@@ -48,6 +51,8 @@ class Solution:
     nlp: NLP = field(repr=False)
     result: SolveResult = field(repr=False)
     p: np.ndarray = field(repr=False)
+    message: str = ""
+    refinement: list = field(default_factory=list, repr=False)
 
     @classmethod
     def from_result(cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float) -> Solution:
@@ -69,7 +74,7 @@ class Solution:
             t_fine=tf.ravel(),
             x_fine=xf.T,
             u_fine=uf.T,
-            objective=res.f,
+            objective=pr.objective_sign * res.f,
             success=res.success,
             status=res.status,
             iterations=res.iterations,
@@ -90,12 +95,30 @@ class Solution:
         return (self.t - self.t[0]) / self.T
 
     def control(self, t) -> np.ndarray:
-        """u(t), exactly as the backend parameterises it; shape (nu,) or (len(t), nu)."""
+        """u(t), exactly as the backend parameterises it (right-continuous at the nodes);
+        shape (nu,) or (len(t), nu)."""
         ts = np.atleast_1d(np.asarray(t, dtype=float))
+        grid = self.nlp.method.grid
         tau = np.clip((ts - self.t[0]) / self.T, 0.0, 1.0)
-        f = self.nlp.control.map(ts.size)
-        out = np.array(f(self.result.w, self.p, tau.reshape(1, -1))).T
+        k = np.clip(np.searchsorted(grid, tau, side="right") - 1, 0, grid.size - 2)
+        s = (tau - grid[k]) / (grid[k + 1] - grid[k])
+        C = self.control_pieces()
+        basis = np.polynomial.chebyshev.chebvander(2 * s - 1, C.shape[1] - 1)
+        out = np.einsum("mj,mju->mu", basis, C[k])
         return out[0] if np.ndim(t) == 0 else out
+
+    def control_pieces(self) -> np.ndarray:
+        """The control on each interval as Chebyshev coefficients in its local time s,
+        u_k(s) = sum_j C[k, j] T_j(2 s - 1), shape (N, n, nu) with n = the backend's control
+        degree + 1: interpolated at n Chebyshev points inside the interval, so exact."""
+        if "_pieces" not in self.__dict__:
+            n = self.nlp.control_degree + 1
+            sig = 0.5 - 0.5 * np.cos(np.pi * (np.arange(n) + 0.5) / n)
+            f = self.nlp.interval_controls
+            U = np.stack([np.array(f(self.result.w, self.p, si)).T for si in sig], axis=1)
+            V = np.polynomial.chebyshev.chebvander(2 * sig - 1, n - 1)
+            self.__dict__["_pieces"] = np.linalg.solve(V, U)  # (N, n, nu)
+        return self.__dict__["_pieces"]
 
     def state(self, t) -> np.ndarray:
         """x(t) by linear interpolation of the dense trajectory."""
@@ -136,7 +159,19 @@ class Solution:
             lines[-1] += (", " if lines[-1] else "") + item
         lines = [line + "," for line in lines[:-1]] + lines[-1:]
         rows = [("method", self.method), *self._rows(), ("final state", lines[0])]
-        return _aligned(rows + [("", line) for line in lines[1:]])
+        rows += [("", line) for line in lines[1:]]
+        if self.refinement:
+            r = self.refinement[-1]
+            rows.append(
+                (
+                    "refinement",
+                    f"{len(self.refinement)} passes, {r.intervals} "
+                    f"intervals, max error estimate {r.max_error:.2e}",
+                )
+            )
+        if self.message:
+            rows.append(("diagnosis", self.message))
+        return _aligned(rows)
 
     def save(self, path: str | Path) -> None:
         """Write the trajectories and the summary: ``.npz`` (arrays) or ``.json``."""
