@@ -10,7 +10,9 @@ problem run here measure the framework's overhead as a ratio in the same run.
 * P2 quadrotor hover and P3 car circle: a multiple-shooting MPC with x0 (and, for P3, the
   reference window) as NLP parameters, warm-started from the previous solution shifted by
   one interval, closed against an RK4 plant with 10 substeps (``closed_loop``); the same NLP
-  solved once from x0 is the open-loop cell (``open_loop``).
+  solved once from x0 is the open-loop cell (``open_loop``). With solver='fatrop' the NLP
+  is written stage by stage, as Fatrop takes it (its dimensions given), and the NLP
+  functions are JIT-compiled by CasADi (jit=True, compiler 'shell').
 """
 
 from __future__ import annotations
@@ -134,6 +136,7 @@ def _stats(solver) -> dict:
     return {
         "success": bool(st["success"]),
         "status": str(st["return_status"]),
+        "unified_status": str(st.get("unified_return_status")),
         "iterations": int(st["iter_count"]),
         "t_wall_total": float(st["t_wall_total"]),
         "t_wall_fn_eval": float(fn),
@@ -352,6 +355,42 @@ def tracking_nlp(prob: Tracking, N: int, dt: float) -> tuple[dict, np.ndarray, n
     return nlp, lbx, ubx
 
 
+def tracking_nlp_stages(prob: Tracking, N: int, dt: float) -> tuple[dict, dict, np.ndarray]:
+    """The same MPC NLP stage by stage for Fatrop: w = [x_0, u_0, x_1, ..., x_N], stage k's
+    constraints x_{k+1} - F(x_k, u_k) (then x_0 - x0 in stage 0); its nlpsol arguments
+    (bounds) and the Fatrop dimensions, and the indices of w in the order of tracking_nlp's."""
+    nx, nu = prob.Q.shape[0], prob.R.shape[0]
+    X, U = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N)
+    P = ca.SX.sym("P", nx, N + 2)
+    Q, R, ur = ca.DM(prob.Q), ca.DM(prob.R), ca.DM(prob.uref)
+    J, g, w = 0, [], []
+    for k in range(N):
+        e, du = X[:, k] - P[:, k + 1], U[:, k] - ur
+        J += ca.bilin(Q, e, e) + ca.bilin(R, du, du)
+        w += [X[:, k], U[:, k]]
+        g.append(X[:, k + 1] - rk4(prob.f, X[:, k], U[:, k], dt))
+        if k == 0:
+            g.append(X[:, 0] - P[:, 0])
+    e = X[:, N] - P[:, N + 1]
+    J += ca.bilin(Q, e, e)
+    w.append(X[:, N])
+    nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": ca.vec(P)}
+    stage = np.r_[np.full(nx, -np.inf), prob.u_lb], np.r_[np.full(nx, np.inf), prob.u_ub]
+    args = {
+        "lbx": np.r_[np.tile(stage[0], N), np.full(nx, -np.inf)],
+        "ubx": np.r_[np.tile(stage[1], N), np.full(nx, np.inf)],
+        "lbg": 0,
+        "ubg": 0,
+    }
+    dims = {"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [nx] + [0] * N}
+    per = nx + nu
+    order = np.r_[
+        [k * per + i for k in range(N + 1) for i in range(nx)],
+        [k * per + nx + i for k in range(N) for i in range(nu)],
+    ]
+    return nlp, {**args, "dims": dims}, order
+
+
 def tracking_parameters(prob: Tracking, N: int, dt: float, x: np.ndarray, t: float):
     """[x0; xr(t), xr(t + dt), ..., xr(t + N dt)]."""
     return np.concatenate([x, prob.xref(t + dt * np.arange(N + 1)).ravel()])
@@ -439,21 +478,48 @@ def open_loop(
 
 
 class BaselineMPC:
-    """The P2/P3 MPC by hand: one nlpsol, warm-started from the shifted previous solution."""
+    """The P2/P3 MPC by hand: one nlpsol, warm-started from the shifted previous solution;
+    Ipopt on tracking_nlp, or (solver='fatrop') Fatrop with JIT-compiled functions on
+    tracking_nlp_stages."""
 
     def __init__(
-        self, prob: Tracking, N: int = 20, dt: float = 0.05, options: dict | None = None
+        self,
+        prob: Tracking,
+        N: int = 20,
+        dt: float = 0.05,
+        options: dict | None = None,
+        solver: str = "ipopt",
     ) -> None:
         start = time.perf_counter()
         self.prob, self.N, self.dt = prob, N, dt
         self.nx, self.nu = prob.Q.shape[0], prob.R.shape[0]
-        self.nlp, self.lbx, self.ubx = tracking_nlp(prob, N, dt)
-        self.solver = ca.nlpsol("baseline", "ipopt", self.nlp, _options(options))
+        if solver == "ipopt":
+            self.nlp, self.lbx, self.ubx = tracking_nlp(prob, N, dt)
+            self.solver = ca.nlpsol("baseline", "ipopt", self.nlp, _options(options))
+            self.order = None
+        elif solver == "fatrop":
+            self.nlp, args, order = tracking_nlp_stages(prob, N, dt)
+            self.lbx, self.ubx = args["lbx"], args["ubx"]
+            self.order = order  # tracking_nlp's layout read from this one
+            opts = {
+                "print_time": False,
+                "record_time": True,
+                "structure_detection": "manual",
+                **args["dims"],
+                "jit": True,
+                "compiler": "shell",
+                "jit_options": {"flags": ["-O1"], "verbose": False},
+                "fatrop": {"print_level": 0, **(options or {})},
+            }
+            self.solver = ca.nlpsol("baseline", "fatrop", self.nlp, opts)
+        else:
+            raise ValueError(f"the baseline solver is 'ipopt' or 'fatrop', got {solver!r}")
         self.w: np.ndarray | None = None
         self.build_time = time.perf_counter() - start
 
     def shifted(self) -> np.ndarray:
-        """The previous solution shifted by one interval, last entry repeated."""
+        """The previous solution shifted by one interval, last entry repeated (in the
+        ordering of tracking_nlp: all states, then all controls)."""
         nx, nu, N = self.nx, self.nu, self.N
         X = self.w[: nx * (N + 1)].reshape(N + 1, nx)
         U = self.w[nx * (N + 1) :].reshape(N, nu)
@@ -463,10 +529,14 @@ class BaselineMPC:
         """Solve from x at t; return the clipped first control and the solver record."""
         w0 = tracking_guess(self.prob, self.N, x) if self.w is None else self.shifted()
         p = tracking_parameters(self.prob, self.N, self.dt, x, t)
+        if self.order is not None:
+            w0 = w0[np.argsort(self.order)]
         start = time.perf_counter()
         out = self.solver(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
         info = {"solve_time": time.perf_counter() - start} | _stats(self.solver)
         w = np.array(out["x"]).ravel()
+        if self.order is not None:
+            w = w[self.order]
         if info["success"]:
             self.w = w
         i = self.nx * (self.N + 1)
@@ -474,13 +544,18 @@ class BaselineMPC:
 
 
 def closed_loop(
-    name: str, N: int = 20, dt: float = 0.05, steps: int | None = None, options: dict | None = None
+    name: str,
+    N: int = 20,
+    dt: float = 0.05,
+    steps: int | None = None,
+    options: dict | None = None,
+    solver: str = "ipopt",
 ) -> dict:
     """P2 or P3 closed against the RK4 plant (10 substeps per step): trajectory, per-step
-    records and J_cl = sum_i l(x_i, u_i, xr(t_i))."""
+    records and J_cl = sum_i l(x_i, u_i, xr(t_i)); ``solver`` 'ipopt' or 'fatrop' (+ JIT)."""
     prob = tracking_problem(name)
     steps = prob.steps if steps is None else steps
-    mpc = BaselineMPC(prob, N, dt, options)
+    mpc = BaselineMPC(prob, N, dt, options, solver)
     plant = _simulator(prob.f, dt, 10)
     x, xs, us, infos, step_times = prob.x0.copy(), [prob.x0.copy()], [], [], []
     for i in range(steps):

@@ -12,7 +12,7 @@ import sys
 
 from .cells import BASELINE
 
-_LIST_OPTIONS = ("problems", "scenarios", "method", "loop_method", "intervals")
+_LIST_OPTIONS = ("problems", "scenarios", "method", "loop_method", "solver", "intervals")
 
 
 def _split(values: list[str] | None, sep: str) -> list[str] | None:
@@ -28,8 +28,14 @@ def _check_methods(specs: list[str]) -> None:
     for spec in specs:
         name, opts = parse_spec(spec)
         if name == BASELINE:
-            if set(opts) - {"transcription"}:
-                raise ValueError(f"the baseline takes only transcription=ss|ms|dc, got {spec!r}")
+            if set(opts) - {"transcription", "solver"} or opts.get("solver", "ipopt") not in (
+                "ipopt",
+                "fatrop",
+            ):
+                raise ValueError(
+                    "the baseline takes only transcription=ss|ms|dc and solver=ipopt|fatrop, "
+                    f"got {spec!r}"
+                )
             continue
         if name not in METHODS:
             raise ValueError(f"unknown method {name!r} in {spec!r}; methods: {sorted(METHODS)}")
@@ -53,6 +59,7 @@ def _check_names(problems: list[str], scenarios: list[str]) -> None:
 
 def matrix_from_args(args: argparse.Namespace) -> list[dict]:
     """The cell specs the arguments ask for."""
+    from nmpc.transcription import get_solver
     from nmpc.transcription.base import parse_options
 
     from . import suite
@@ -76,6 +83,9 @@ def matrix_from_args(args: argparse.Namespace) -> list[dict]:
     _check_methods(methods + loop_methods)
     _check_names(problems, scenarios)
     options = parse_options(args.solver_option)
+    solvers = _split(args.solver, ";") or ["ipopt"]
+    for solver in solvers:  # a named error for a bad spec or option, before any cell runs
+        get_solver(solver, **options)
     return suite.build_matrix(
         problems,
         methods,
@@ -88,6 +98,8 @@ def matrix_from_args(args: argparse.Namespace) -> list[dict]:
         args.seed,
         args.period,
         not args.no_baseline,
+        solvers,
+        args.compiled,
     )
 
 
@@ -106,6 +118,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--solver-option", item]
     if args.seed:
         parts += ["--seed", str(args.seed)]
+    if args.compiled:
+        parts.append("--compiled")
     if args.no_baseline:
         parts.append("--no-baseline")
     if args.jobs != 1:
@@ -145,8 +159,14 @@ def cmd_list(args: argparse.Namespace) -> int:
     print(
         f"  {BASELINE:28s} plain CasADi multiple shooting written by hand (added to every "
         "problem and scenario marked [baseline]; cartpole_swingup also takes "
-        "baseline:transcription=ss|dc)"
+        "baseline:transcription=ss|dc; closed loops with a fatrop solver also get "
+        "baseline:solver=fatrop, fatrop with JIT-compiled functions)"
     )
+    from nmpc.transcription import SOLVERS
+
+    print("solvers (--solver name[:key=value,...], specs separated by ';'):")
+    for name, cls in sorted(SOLVERS.items()):
+        print(f"  {name:28s} {(cls.__doc__ or '').strip().splitlines()[0]}")
     for label, preset in (("--quick", suite.QUICK), ("default", suite.FULL)):
         print(
             f"{label} matrix: problems {', '.join(preset['problems'])}; N "

@@ -3,14 +3,17 @@
 ``run_cell(spec)`` is a pure function of its spec (seeds fixed, no global state kept), so a
 matrix of specs can be mapped over by any executor: a loop, a process pool, Ray or Dask.
 
-A spec is ``{"mode", "problem", "method", "N", "repeat", "options", "seed", "period"}``:
+A spec is ``{"mode", "problem", "method", "N", "repeat", "options", "seed", "period", "solver",
+"compiled"}``:
 ``mode`` 'open_loop' (one OCP solved cold: ``problem`` from ``benchmarks.problems``) or
 'closed_loop' (``problem`` is a scenario: 'quadrotor_hover', 'car_circle' or
 'mujoco:VEHICLE/NAME'); ``method`` a transcription spec ('collocation:degree=3,scheme=radau')
 or 'baseline' (the hand-written CasADi formulation of ``benchmarks.baseline``; open loop
-'baseline:transcription=ss|ms|dc'); ``N`` intervals (None: the problem's own); ``repeat``
-timed solves after one warm-up; ``options`` Ipopt options; ``period`` the control period whose
-deadline a closed-loop step must meet (None: the scenario's dt).
+'baseline:transcription=ss|ms|dc', closed loop 'baseline:solver=fatrop' for fatrop with JIT);
+``N`` intervals (None: the problem's own); ``repeat`` timed solves after one warm-up;
+``options`` solver options; ``period`` the control period whose deadline a closed-loop step
+must meet (None: the scenario's dt); ``solver`` a solver spec ('ipopt', 'fatrop',
+'sqp:qpsol=hpipm'); ``compiled`` whether the NLP functions are compiled to C.
 
 A result is ``{"id", "spec", "ok", "error", "metrics", "timing"}``: everything that depends on
 the clock is in ``timing``, so two runs agree on everything else.
@@ -30,7 +33,17 @@ from .problems import MODEL_SCENARIOS, MUJOCO_PREFIX, get_problem, open_loop_x0,
 
 MODES = ("open_loop", "closed_loop")
 BASELINE = "baseline"
-DEFAULTS = {"N": None, "repeat": 5, "options": {}, "seed": 0, "period": None}
+#: the hand-written Fatrop MPC with JIT-compiled functions (closed loop)
+FATROP_BASELINE = "baseline:solver=fatrop"
+DEFAULTS = {
+    "N": None,
+    "repeat": 5,
+    "options": {},
+    "seed": 0,
+    "period": None,
+    "solver": "ipopt",
+    "compiled": False,
+}
 
 
 def make_spec(mode: str, problem: str, method: str, **fields) -> dict:
@@ -54,12 +67,22 @@ def is_baseline(method: str) -> bool:
 
 
 def cell_id(spec: dict) -> str:
-    """'open_loop|cartpole_swingup|collocation:degree=3|N=50' (unique within a matrix)."""
+    """'open_loop|cartpole_swingup|collocation:degree=3|N=50' (unique within a matrix; a
+    solver other than Ipopt and compiled functions are added)."""
     N = "default" if spec["N"] is None else spec["N"]
     opts = ",".join(f"{k}={v}" for k, v in sorted(spec["options"].items()))
+    extra = [f"solver={spec['solver']}"] if spec.get("solver", "ipopt") != "ipopt" else []
+    extra += ["compiled"] if spec.get("compiled") else []
     return "|".join(
-        [spec["mode"], spec["problem"], spec["method"], f"N={N}"] + ([opts] if opts else [])
+        [spec["mode"], spec["problem"], spec["method"], f"N={N}", *extra] + ([opts] if opts else [])
     )
+
+
+def label(spec: dict) -> str:
+    """The method as tables show it: 'multiple_shooting', 'multiple_shooting / fatrop (C)'."""
+    solver = spec.get("solver", "ipopt")
+    text = spec["method"] + ("" if solver == "ipopt" else f" / {solver}")
+    return text + (" (C)" if spec.get("compiled") else "")
 
 
 def run_cell(spec: dict) -> dict:
@@ -130,6 +153,10 @@ def spread(times: list[float], prefix: str) -> dict:
     }
 
 
+def _solver(spec: dict) -> str:
+    return spec.get("solver", "ipopt")
+
+
 def _solver_options(spec: dict) -> dict:
     return {"record_time": True, **spec["options"]}
 
@@ -141,9 +168,8 @@ def _fn_eval(stats: dict) -> float:
 # -- open loop -----------------------------------------------------------------------------
 def _open_loop(spec: dict) -> tuple[dict, dict]:
     """Build once, one warm-up solve, ``repeat`` timed solves from the same cold guess."""
-    from nmpc.transcription import get_method, resimulate
+    from nmpc.transcription import get_method, get_solver, resimulate
     from nmpc.transcription.guess import initial_guess
-    from nmpc.transcription.ipopt import IpoptSolver
     from nmpc.transcription.nlp import nlp_parameters
     from nmpc.transcription.solution import Solution
 
@@ -152,14 +178,15 @@ def _open_loop(spec: dict) -> tuple[dict, dict]:
     start = time.perf_counter()
     method = get_method(spec["method"], N=N)
     nlp = method.transcribe(ocp)
-    solver = IpoptSolver(nlp, _solver_options(spec))
+    plugin = get_solver(_solver(spec), **_solver_options(spec))
+    solver = plugin.prepare(nlp, compiled=bool(spec.get("compiled")))
     build = time.perf_counter() - start
     x0 = open_loop_x0(ocp)
     p = nlp_parameters(nlp, x0, None, None)
     w0 = initial_guess(nlp, x0)
     results = [solver.solve(p, w0.copy()) for _ in range(spec["repeat"] + 1)]
     res = results[-1]
-    sol = Solution.from_result(nlp, res, p, build)
+    sol = Solution.from_result(nlp, res, p, build, repr(plugin))
     final_error = path_violation = None
     if np.all(np.isfinite(res.w)):
         acc = resimulate(sol)
@@ -321,7 +348,15 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
     ocp = get_problem(name)
     N, dt = spec["N"] or ocp.meta["N"], ocp.meta["dt"]
     start = time.perf_counter()
-    ctrl = MPC(ocp, spec["method"], N=N, dt=dt, options=_solver_options(spec))
+    ctrl = MPC(
+        ocp,
+        spec["method"],
+        N=N,
+        dt=dt,
+        solver=_solver(spec),
+        compiled=bool(spec.get("compiled")),
+        options=_solver_options(spec),
+    )
     build = time.perf_counter() - start
     plant = ModelPlant(ocp, integrator="rk4", substeps=10, seed=spec["seed"])
     plant.reset(ocp.meta["x0"])
@@ -342,6 +377,7 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
 
 def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
     from nmpc.ocp.library import get_problem
+    from nmpc.transcription.base import parse_spec
 
     name = spec["problem"]
     if name not in MODEL_SCENARIOS:
@@ -350,8 +386,11 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
         )
     ocp = get_problem(name)
     N, dt = spec["N"] or ocp.meta["N"], ocp.meta["dt"]
+    solver = parse_spec(spec["method"])[1].get("solver", "ipopt")
     start = time.perf_counter()
-    r = baseline.closed_loop(name, N, dt, MODEL_SCENARIOS[name]["steps"], spec["options"])
+    r = baseline.closed_loop(
+        name, N, dt, MODEL_SCENARIOS[name]["steps"], spec["options"], solver=solver
+    )
     loop = time.perf_counter() - start - r["build_time"]
     steps = r["steps"]
     u = r["u"]
@@ -367,7 +406,7 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
     )
     metrics.update(
         N=N,
-        method_repr="plain CasADi (ms)",
+        method_repr="plain CasADi (ms)" if solver == "ipopt" else "plain CasADi fatrop + JIT",
         **_tracking_metrics(
             name, ocp, r["t"], r["x"], u, r["ref"], MODEL_SCENARIOS[name]["position"]
         ),
@@ -388,7 +427,14 @@ def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
     scn = scenarios.build(vehicle, name, scenarios.Mismatch(seed=spec["seed"]))
     N = spec["N"] or scn.N
     start = time.perf_counter()
-    ctrl = runner.make_controller(scn, spec["method"], N, options=_solver_options(spec))
+    ctrl = runner.make_controller(
+        scn,
+        spec["method"],
+        N,
+        options=_solver_options(spec),
+        solver=_solver(spec),
+        compiled=bool(spec.get("compiled")),
+    )
     mpc = ctrl.mpc
     build = time.perf_counter() - start
     plant = scn.plant

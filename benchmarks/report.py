@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cells import BASELINE, is_baseline
+from .cells import BASELINE, is_baseline, label
 
 DEFAULT_TOL = 1e-2
 _FLOOR = 1e-12  # accuracy errors below this are plotted at it
@@ -162,7 +162,7 @@ def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
             m, t, s = c["metrics"], c["timing"], c["spec"]
             if not c["ok"]:
                 rows.append(
-                    ["", problem, s["method"], str(s["N"] or "-"), "ERROR"]
+                    ["", problem, label(s), str(s["N"] or "-"), "ERROR"]
                     + [""] * (len(OPEN_COLUMNS) - 5)
                 )
                 continue
@@ -170,7 +170,7 @@ def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
                 [
                     "*" if c["id"] in best else "",
                     problem,
-                    s["method"],
+                    label(s),
                     str(m["N"]),
                     "yes" if m["success"] else "NO",
                     str(m["iterations"]),
@@ -197,7 +197,7 @@ def loop_rows(doc: dict) -> list[list[str]]:
             m, t, s = c["metrics"], c["timing"], c["spec"]
             if not c["ok"]:
                 rows.append(
-                    ["", scenario, s["method"], str(s["N"] or "-"), "ERROR"]
+                    ["", scenario, label(s), str(s["N"] or "-"), "ERROR"]
                     + [""] * (len(LOOP_COLUMNS) - 5)
                 )
                 continue
@@ -205,7 +205,7 @@ def loop_rows(doc: dict) -> list[list[str]]:
                 [
                     "*" if c["id"] in best else "",
                     scenario,
-                    s["method"],
+                    label(s),
                     str(m["N"]),
                     _g(m["tracking_rmse"], ".3g"),
                     _g(m["closed_loop_cost"], ".6g"),
@@ -283,9 +283,8 @@ def _pyplot():
 def method_colors(doc: dict) -> dict[str, tuple]:
     """A fixed colour per method (baseline black), in matrix order."""
     plt = _pyplot()
-    methods = list(
-        dict.fromkeys(c["spec"]["method"] for c in doc["cells"] if c["spec"]["method"] != BASELINE)
-    )
+    methods = list(dict.fromkeys(label(c["spec"]) for c in doc["cells"]))
+    methods = [m for m in methods if m != BASELINE]
     cmap = plt.get_cmap("tab10")
     colors = {m: cmap(i % 10) for i, m in enumerate(methods)}
     colors[BASELINE] = (0.0, 0.0, 0.0, 1.0)
@@ -330,7 +329,7 @@ def draw_pareto(ax, cells: list[dict], colors: dict, title: str, best: set[str])
             x,
             y,
             s=18 + 22 * i,
-            color=colors[c["spec"]["method"]],
+            color=colors[label(c["spec"])],
             marker="x" if base else "o",
             alpha=0.85,
             zorder=3,
@@ -358,7 +357,7 @@ def draw_vs_N(ax, cells: list[dict], colors: dict, title: str, what: str) -> Non
         if not c["ok"]:
             continue
         y = 1e3 * c["timing"]["solve_time_median"] if what == "time" else c["metrics"]["iterations"]
-        by_method.setdefault(c["spec"]["method"], []).append((c["metrics"]["N"], y))
+        by_method.setdefault(label(c["spec"]), []).append((c["metrics"]["N"], y))
     for method, pts in by_method.items():
         pts.sort()
         ax.plot(
@@ -379,7 +378,7 @@ def draw_closed_loop(ax, cells: list[dict], colors: dict, title: str, best: set[
             continue
         t, m = c["timing"], c["metrics"]
         x, hi, y = 1e3 * t["step_time_median"], 1e3 * t["step_time_p95"], m["tracking_rmse"]
-        col = colors[c["spec"]["method"]]
+        col = colors[label(c["spec"])]
         ax.errorbar(
             [x],
             [y],
@@ -415,7 +414,7 @@ def draw_closed_loop(ax, cells: list[dict], colors: dict, title: str, best: set[
 def _legend(fig, colors: dict, doc: dict) -> None:
     from matplotlib.lines import Line2D
 
-    used = {c["spec"]["method"] for c in doc["cells"]}
+    used = {label(c["spec"]) for c in doc["cells"]}
     handles = [
         Line2D(
             [],

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .baseline import BASELINE_PROBLEMS
-from .cells import BASELINE, cell_id, make_spec, run_cell
+from .cells import BASELINE, FATROP_BASELINE, cell_id, make_spec, run_cell
 from .problems import MODEL_SCENARIOS
 
 SCHEMA_ID = "nmpc-bench/1"
@@ -77,22 +77,38 @@ def build_matrix(
     seed: int = 0,
     period: float | None = None,
     baseline: bool = True,
+    solvers: Iterable[str] = ("ipopt",),
+    compiled: bool = False,
 ) -> list[dict]:
-    """The cell specs: problems x N x (methods + baseline), then scenarios x (loop_methods,
-    default ``methods``, + baseline). N None is the problem's own N."""
+    """The cell specs: problems x N x (methods x solvers + baseline), then scenarios x
+    (loop_methods, default ``methods``, x solvers + baseline; with a fatrop solver also the
+    hand-written fatrop + JIT baseline). N None is the problem's own N."""
     common = {"repeat": repeat, "options": dict(options or {}), "seed": seed}
+    solvers = list(solvers)
     specs = []
+
+    def cells(mode: str, problem: str, methods: list[str], extra: list[str], **fields):
+        for method in methods:
+            for solver in solvers:
+                specs.append(
+                    make_spec(
+                        mode, problem, method, solver=solver, compiled=compiled, **fields, **common
+                    )
+                )
+        for method in extra:
+            specs.append(make_spec(mode, problem, method, **fields, **common))
+
+    fatrop = any(s.partition(":")[0] == "fatrop" for s in solvers)
     for problem in problems:
         for N in Ns:
             extra = [BASELINE] if baseline and problem in BASELINE_PROBLEMS else []
-            for method in list(methods) + extra:
-                specs.append(make_spec("open_loop", problem, method, N=N, **common))
+            cells("open_loop", problem, list(methods), extra, N=N)
     for scenario in scenarios:
         extra = [BASELINE] if baseline and scenario in MODEL_SCENARIOS else []
-        for method in list(loop_methods or methods) + extra:
-            specs.append(
-                make_spec("closed_loop", scenario, method, N=loop_N, period=period, **common)
-            )
+        extra += [FATROP_BASELINE] if extra and fatrop else []
+        cells(
+            "closed_loop", scenario, list(loop_methods or methods), extra, N=loop_N, period=period
+        )
     ids = [cell_id(s) for s in specs]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
@@ -239,7 +255,8 @@ def run_suite(
 
 def attach_baseline_ratios(cells: list[dict]) -> None:
     """timing['vs_baseline']: the cell's median solve time (open loop) or median step time
-    (closed loop) over the baseline's on the same problem, N and options."""
+    (closed loop) over the baseline's on the same problem, N and options;
+    timing['vs_fatrop_baseline'] the same over the hand-written fatrop + JIT baseline's."""
 
     def key(c: dict) -> tuple:
         s = c["spec"]
@@ -252,11 +269,13 @@ def attach_baseline_ratios(cells: list[dict]) -> None:
 
     field = {"open_loop": "solve_time_median", "closed_loop": "step_time_median"}
     base = {key(c): c for c in cells if c["ok"] and c["spec"]["method"] == BASELINE}
+    fatrop = {key(c): c for c in cells if c["ok"] and c["spec"]["method"] == FATROP_BASELINE}
     for c in cells:
-        b = base.get(key(c)) if c["ok"] else None
-        if b is not None:
-            f = field[c["spec"]["mode"]]
-            c["timing"]["vs_baseline"] = c["timing"][f] / b["timing"][f]
+        f = field[c["spec"]["mode"]]
+        for name, table in (("vs_baseline", base), ("vs_fatrop_baseline", fatrop)):
+            b = table.get(key(c)) if c["ok"] else None
+            if b is not None:
+                c["timing"][name] = c["timing"][f] / b["timing"][f]
 
 
 def ipopt_version() -> str | None:

@@ -3,25 +3,100 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from collections.abc import Callable
 
 import numpy as np
 
 
-@dataclass
 class StepInfo:
-    """What the last ``step`` did: solver status and the predicted plan."""
+    """What the last 'step' did: the solver's status and outcome (see
+    transcription.solvers.OUTCOMES), iterations and time, and the predicted plan.
 
-    success: bool = True
-    fallback: bool = False
-    status: str = ""
-    iterations: int = 0
-    solve_time: float = 0.0
-    cost: float = float("nan")
-    plan_t: np.ndarray | None = None
-    plan_x: np.ndarray | None = None
-    plan_u: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
+    'plan' is (times, states (N+1, nx), controls (N, nu)), or a function returning it that
+    is called once, when a plan field is first read; with a solver 'result', the status,
+    outcome, iterations and cost are read from it when first asked for. A step computes nothing
+    that nobody reads.
+    """
+
+    __slots__ = ("success", "fallback", "solve_time", "plan", "result", "extra")
+    __slots__ += ("_status", "_outcome", "_iterations", "_cost")
+
+    def __init__(
+        self,
+        success: bool = True,
+        fallback: bool = False,
+        status: str = "",
+        outcome: str = "",
+        iterations: int = 0,
+        solve_time: float = 0.0,
+        cost: float = float("nan"),
+        plan: tuple | Callable[[], tuple] | None = None,
+        extra: dict | None = None,
+        result=None,
+    ) -> None:
+        self.success, self.fallback, self.solve_time, self.cost = (
+            success,
+            fallback,
+            solve_time,
+            cost,
+        )
+        self._status, self._outcome, self._iterations = status, outcome, iterations
+        self.plan, self.result = plan, result
+        self.extra = {} if extra is None else extra
+
+    def __repr__(self) -> str:
+        return (
+            f"StepInfo(success={self.success}, fallback={self.fallback}, "
+            f"status={self.status!r}, iterations={self.iterations})"
+        )
+
+    @property
+    def status(self) -> str:
+        """The solver's own status."""
+        return self._status if self.result is None else self.result.status
+
+    @status.setter
+    def status(self, value: str) -> None:
+        self._status, self.result = value, None
+
+    @property
+    def cost(self) -> float:
+        """The objective of the solve."""
+        return self._cost if self.result is None else self.result.f
+
+    @cost.setter
+    def cost(self, value: float) -> None:
+        self._cost = value
+
+    @property
+    def outcome(self) -> str:
+        """The outcome, the same for every solver."""
+        return self._outcome if self.result is None else self.result.outcome
+
+    @property
+    def iterations(self) -> int:
+        """The solver's iterations."""
+        return self._iterations if self.result is None else self.result.iterations
+
+    def _plan(self, i: int) -> np.ndarray | None:
+        if callable(self.plan):
+            self.plan = self.plan()
+        return None if self.plan is None else self.plan[i]
+
+    @property
+    def plan_t(self) -> np.ndarray | None:
+        """Times of the plan's nodes."""
+        return self._plan(0)
+
+    @property
+    def plan_x(self) -> np.ndarray | None:
+        """Planned states (N+1, nx)."""
+        return self._plan(1)
+
+    @property
+    def plan_u(self) -> np.ndarray | None:
+        """Planned controls (N, nu)."""
+        return self._plan(2)
 
 
 class Controller(ABC):

@@ -42,7 +42,7 @@ def closed_loop(
     if steps < 1:
         raise ValueError(f"closed_loop needs at least one step, got {steps}")
     x, t = plant.state, plant.t
-    ts, xs, us, plans, plan_ts, margins = [t], [x], [], [], [], []
+    ts, xs, us, infos, margins = [t], [x], [], [], []
     stats = {
         k: []
         for k in ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
@@ -64,9 +64,8 @@ def closed_loop(
             ("cost", info.cost),
         ):
             stats[key].append(val)
-        if info.plan_x is not None:
-            plans.append(info.plan_x)
-            plan_ts.append(info.plan_t)
+        if info.plan is not None:
+            infos.append(info)
         us.append(u)
         x = plant.apply(u, dt)
         t = plant.t
@@ -80,6 +79,8 @@ def closed_loop(
         bar[0].stop()
     margins.append(controller.margins(x, us[-1], t))
     tarr = np.array(ts)
+    plans = [info.plan_x for info in infos]  # computed now, outside the timed steps
+    plan_ts = [info.plan_t for info in infos]
     trace = Trace(
         t=tarr,
         x=np.array(xs),

@@ -1,50 +1,45 @@
-"""Receding-horizon control on any transcription.
+"""Receding-horizon control on any transcription and any solver.
 
 Each step solves the OCP from the measured state x(t) = x,
 
     min  J(x(.), u(.))  over [t, t + T]  s.t. the OCP's constraints,
 
-applies the first control and keeps the plan. The NLP and the Ipopt solver are built once;
-a step only writes the parameter vector (t0, x0, the reference window sampled on the
-backend's own grid, model parameters), shifts the previous primal-dual solution by one
-interval (a sparse matrix product) and calls the solver.
+applies the first control and keeps the plan. The NLP and the solver are built once, with
+the bounds in prepared buffers; a step writes the parameter vector (t0, x0, the reference
+window sampled in one vectorised call on the backend's own grid, model parameters) into
+the solver's input buffer, shifts the previous primal-dual solution by one interval (one
+compiled gather from the solver's output buffers into its input buffers), calls the solver
+and reads the first control by index. The plan is computed only when it is read. The first
+(cold) solve uses the solver's own defaults, the later ones its warm-start options.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+from functools import partial
 
 import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.transcription import get_method
+from nmpc.transcription import get_method, get_solver
 from nmpc.transcription.guess import initial_guess
-from nmpc.transcription.ipopt import IpoptSolver
-from nmpc.transcription.nlp import check_state, nlp_parameters
+from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
 
 from .controller import Controller, StepInfo
 from .lqr import discrete_lqr, linearize
-
-#: Ipopt options for starting from a shifted primal-dual solution.
-WARM_START_OPTIONS = {
-    "warm_start_init_point": "yes",
-    "warm_start_bound_push": 1e-9,
-    "warm_start_bound_frac": 1e-9,
-    "warm_start_slack_bound_push": 1e-9,
-    "warm_start_slack_bound_frac": 1e-9,
-    "warm_start_mult_bound_push": 1e-9,
-    "mu_strategy": "adaptive",
-}
 
 
 class MPC(Controller):
     """Model predictive control of ``ocp`` (whose initial state must be parametric).
 
-    ``method`` is any transcription (name, class or instance); ``N`` intervals of ``dt``
-    seconds (the horizon becomes N dt) or the OCP's own horizon. ``terminal_cost='lqr'``
-    adds (x - x_ref)' P (x - x_ref) with P from the discrete algebraic Riccati equation of
-    the sampled linearisation at ``target = (x_ref, u_ref)``, the cost-to-go of the
+    ``method`` is any transcription and ``solver`` any solver (each a name, class, instance
+    or spec such as 'fatrop:max_iter=50'); ``options`` are the solver's, ``compiled``
+    compiles the NLP functions to C (cached on disk). ``N`` intervals of ``dt`` seconds (the
+    horizon becomes N dt) or the OCP's own horizon. ``terminal_cost='lqr'`` adds
+    (x - x_ref)' P (x - x_ref) with P from the discrete algebraic Riccati equation of the
+    sampled linearisation at ``target = (x_ref, u_ref)``, the cost-to-go of the
     unconstrained problem there (a control Lyapunov function); ``terminal_set=alpha`` adds
     the terminal constraint (x_N - x_ref)' P (x_N - x_ref) <= alpha. ``max_iter`` and
     ``max_time`` (seconds of wall time) cap each solve. When a solve fails, the controller
@@ -62,6 +57,8 @@ class MPC(Controller):
         N: int | None = None,
         dt: float | None = None,
         *,
+        solver="ipopt",
+        compiled: bool = False,
         params: dict | None = None,
         options: dict | None = None,
         warm_start: bool = True,
@@ -84,9 +81,13 @@ class MPC(Controller):
                 "dt, terminal_cost and terminal_set need a fixed horizon; the OCP has a free "
                 "final time"
             )
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict of solver options, got {options!r}")
         if N is not None:
             method_options["N"] = N
         self.method = get_method(method, **method_options)
+        spec = get_solver(solver, **(options or {}))
+        limits = spec.limit_options(max_iter, max_time)
         if dt is not None:
             if not dt > 0:
                 raise ValueError(f"dt must be positive, got {dt}")
@@ -98,24 +99,20 @@ class MPC(Controller):
             prob, self.P = self._terminal_ingredients(prob, terminal_cost, target, terminal_set)
         self.prob = prob
         self.nlp = self.method.transcribe(prob)
-        opts = dict(options or {})
-        if max_iter is not None:
-            opts["max_iter"] = int(max_iter)
-        if max_time is not None:
-            opts["max_wall_time"] = float(max_time)
         self.warm_start = warm_start
+        variants = {"cold": limits}
         if warm_start:
-            opts = {**WARM_START_OPTIONS, **opts}
-        self.solver = IpoptSolver(self.nlp, opts, verbose)
+            top, native = spec.split_options(spec.options)
+            warm = {
+                k: v for k, v in spec.warm_start_options().items() if k not in {**top, **native}
+            }
+            variants["warm"] = {**warm, **limits}
+        self.solver = spec.prepare(self.nlp, compiled=compiled, verbose=verbose, variants=variants)
         self.nx, self.nu = prob.nx, prob.nu
         grid = self.method.grid
         self.T = float(prob.time.guess if prob.free_final_time else prob.time)
         self.dt = float(grid[1] - grid[0]) * self.T
-        self._p = nlp_parameters(self.nlp, np.zeros(prob.nx), self.params, 0.0)
-        self._slices = self.nlp.param_slices
-        self._x0_slot = next(
-            (s.index for s in self.nlp.w_slots if s.kind == "x" and s.tau == 0.0), None
-        )
+        self._prepare_step(self.nlp)
         self.reset()
 
     # -- set-up --------------------------------------------------------------------------
@@ -149,75 +146,109 @@ class MPC(Controller):
             changes["e_ub"] = np.append(prob.e_ub, float(alpha))
         return dataclasses.replace(prob, **changes), P
 
+    def _prepare_step(self, nlp: NLP) -> None:
+        """Everything a step reuses: the parameter vector (the solver's own buffer), the
+        warm-start shift bound to the solver's buffers, where the first control sits in w,
+        the reference sample times."""
+        self._b = b = self.solver.buffers
+        self._p = b["p"]
+        self._p[:] = nlp_parameters(nlp, np.zeros(self.nx), self.params, 0.0)
+        self._slices = sl = nlp.param_slices
+        self._x0_slot = next((s.index for s in nlp.w_slots if s.kind == "x" and s.tau == 0.0), None)
+        self._x0_scale = 1.0 / nlp.x_scale
+        x0_in_p = np.arange(sl["x0"].start, sl["x0"].stop)
+        self._shift = self.solver.shift_function(
+            nlp.shift_w, nlp.shift_g, self._x0_slot, (self._x0_slot, x0_in_p, self._x0_scale)
+        )
+        self._u0 = _first_control_map(nlp)
+        self._ref_times = self.T * nlp.reference_taus
+        self._x_shape, self._u_lb, self._u_ub = (self.nx,), self.prob.u_lb, self.prob.u_ub
+        self._signals = self.prob.signals
+
     def reset(self) -> None:
-        self._w = self._lam_x = self._lam_g = None
-        self._plan = None
-        self._plan_wp: tuple | None = None
+        self._accepted = None  # the last successful SolveResult
+        self._warm: tuple | None = None  # its warm start shifted on by failed steps
         self._since_plan = 0
         self.last = StepInfo()
 
     # -- the step ------------------------------------------------------------------------
     def parameters(self, x: np.ndarray, t: float, params: dict | None = None) -> np.ndarray:
-        """The NLP parameter vector for measured state x at time t."""
-        p = self._p.copy()
-        p[self._slices["t0"]] = t
-        p[self._slices["x0"]] = x
+        """The NLP parameter vector for measured state x at time t (the solver's input
+        buffer, which the next call overwrites)."""
+        p, sl = self._p, self._slices
+        p[sl["t0"]] = t
+        p[sl["x0"]] = x
         if params:
-            p[self._slices["p"]] = self.prob.parameter_vector({**self.params, **params})
-        if self.prob.nr:
-            times = t + self.T * self.nlp.reference_taus
-            p[self._slices["r"]] = self.prob.reference_samples(times).ravel()
+            p[sl["p"]] = self.prob.parameter_vector({**self.params, **params})
+        if self._signals:
+            times = t + self._ref_times
+            if len(self._signals) == 1:
+                p[sl["r"]] = self._signals[0](times).ravel()
+            else:
+                p[sl["r"]] = np.hstack([s(times) for s in self._signals]).ravel()
         return p
+
+    def _measured(self, x) -> np.ndarray:
+        if type(x) is np.ndarray and x.shape == self._x_shape and x.dtype == np.float64:
+            if math.isfinite(x.sum()):  # one reduction on the fast path
+                return x
+        return check_state(x, self.nx, "measured state")
 
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Solve from the measured state ``x`` at time ``t``; return the first control."""
-        x = check_state(x, self.nx, "measured state")
+        x = self._measured(x)
         p = self.parameters(x, float(t), params)
-        nlp = self.nlp
-        if self.warm_start and self._w is not None:
-            w0 = nlp.shift_w @ self._w
-            lam_x, lam_g = nlp.shift_w @ self._lam_x, nlp.shift_g @ self._lam_g
+        b = self._b
+        if self.warm_start and self._accepted is not None:
+            self._shift.run()  # the last solution shifted, x0 written: in the solver's buffers
+            variant = "warm"
         else:
-            w0, lam_x, lam_g = initial_guess(nlp, x), None, None
-        if self._x0_slot is not None:
-            w0[self._x0_slot] = x / nlp.x_scale
-        res = self.solver.solve(p, w0, lam_x, lam_g)
-        info = StepInfo(
-            success=res.success,
-            status=res.status,
-            iterations=res.iterations,
-            solve_time=res.solve_time,
-            cost=res.f,
-        )
+            b["x0"][:] = initial_guess(self.nlp, x)
+            if self._x0_slot is not None:
+                b["x0"][self._x0_slot] = x * self._x0_scale
+            b["lam_x0"][:] = b["lam_g0"][:] = 0.0
+            variant = "cold"
+        res = self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant)
+        info = StepInfo(res.success, solve_time=res.solve_time, result=res)
         if res.success:
-            self._w, self._lam_x, self._lam_g = res.w, res.lam_x, res.lam_g
-            t_plan, X, U = (np.array(v) for v in nlp.trajectory(res.w, p))
-            self._plan = (t_plan.ravel(), X.T, U.T)
-            self._plan_wp, self._since_plan = (res.w, p), 0
-            u = U[:, 0]
+            # the solution stays in the solver's buffers; res copies it before the next solve
+            self._accepted, self._warm, self._since_plan = res, None, 0
+            u = self._u0(b["x"], p)
         else:
             info.fallback = True
             u = self._fallback(res, p)
-        if self._plan is not None:
-            info.plan_t, info.plan_x, info.plan_u = self._plan
+        if self._accepted is not None:
+            info.plan = partial(self._plan_of, self._accepted)
         self.last = info
-        return np.clip(np.asarray(u, float).ravel(), self.prob.u_lb, self.prob.u_ub)
+        return np.minimum(np.maximum(u, self._u_lb), self._u_ub)
+
+    def _plan_of(self, res) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The plan of an accepted solve: times, states (N+1, nx), controls (N, nu)."""
+        t, X, U = (np.array(v) for v in self.nlp.trajectory(res.w, res.p))
+        return t.ravel(), X.T, U.T
 
     def _fallback(self, res, p: np.ndarray) -> np.ndarray:
         """The last accepted plan's control over the coming control period (sampled at its
         middle, held at the plan's end); its warm start is shifted on by one interval."""
-        if self._plan_wp is not None:
+        acc = self._accepted
+        if acc is not None:
             self._since_plan += 1
-            self._w = self.nlp.shift_w @ self._w
-            self._lam_x = self.nlp.shift_w @ self._lam_x
-            self._lam_g = self.nlp.shift_g @ self._lam_g
-            t_plan = self._plan[0]
+            b, s = self._b, self.solver
+            b["x"][:], b["lam_x"][:], b["lam_g"][:] = self._warm or (
+                acc.w,
+                acc.lam_x,
+                s.to_solver(acc.lam_g),
+            )
+            self._shift.run()
+            self._warm = (b["x0"].copy(), b["lam_x0"].copy(), b["lam_g0"].copy())
+            b["x"][:], b["lam_x"][:], b["lam_g"][:] = self._warm
+            t_plan = np.array(self.nlp.trajectory(acc.w, acc.p)[0]).ravel()
             tau = min((self._since_plan + 0.5) * self.dt / (t_plan[-1] - t_plan[0]), 1.0)
-            return np.array(self.nlp.control(*self._plan_wp, tau)).ravel()
+            return np.array(self.nlp.control(acc.w, acc.p, tau)).ravel()
         if np.all(np.isfinite(res.w)):
-            U = np.array(self.nlp.trajectory(res.w, p)[2])
-            if np.all(np.isfinite(U[:, 0])):
-                return U[:, 0]
+            u = self._u0(res.w, p)
+            if np.all(np.isfinite(u)):
+                return u
         return self.prob.u_guess
 
     def margins(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
@@ -235,4 +266,22 @@ class MPC(Controller):
     @property
     def plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The last accepted plan (times, states (N+1, nx), controls (N, nu))."""
-        return self._plan
+        return None if self._accepted is None else self._plan_of(self._accepted)
+
+
+def _first_control_map(nlp: NLP):
+    """u(t0) from (w, p): w's entries times their scales where u(t0) is a linear function
+    of w alone (held controls, polynomial coefficients), else the control function."""
+    w = ca.MX.sym("w", nlp.nw)
+    P = ca.MX.sym("p", nlp.p.shape[0])
+    u0 = nlp.control(w, P, 0.0)
+    J = ca.jacobian(u0, w)
+    if not ca.depends_on(J, ca.vertcat(w, P)) and not ca.depends_on(u0, P):
+        M, c = (np.array(v) for v in ca.Function("J", [w, P], [ca.densify(J), u0])(0, 0))
+        cols = np.flatnonzero(np.any(M != 0, axis=0))
+        M, c = M[:, cols], c.ravel()
+        if not c.any() and M.shape[1] == M.shape[0] and np.array_equal(M, np.diag(np.diag(M))):
+            scale = np.diag(M).copy()
+            return lambda w, p: w[cols] * scale
+        return lambda w, p: M @ w[cols] + c
+    return lambda w, p: np.array(nlp.control(w, p, 0.0)).ravel()

@@ -4,6 +4,8 @@ One set of conventions across the subcommands:
 
     -N, --intervals       horizon intervals (bench: a comma-separated list)
     --method SPEC         a transcription name[:key=value,...] (bench: repeatable, ';'-separated)
+    --solver SPEC         ipopt, fatrop or sqp[:key=value,...] (bench: repeatable, ';'-separated)
+    --compiled            compile the NLP functions to C (cached on disk)
     --solver-option K=V   an option of the solver (repeatable)
     --plot FILE           a figure;  --out FILE  the run's data;  --video FILE  a video (sim)
     -v, --verbose         solver output;  -q, --quiet  no progress bar
@@ -70,8 +72,18 @@ def _subparser(sub, name: str, summary: str, description: str, examples: str):
 
 def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = False) -> None:
     """The flags every running subcommand shares, spelled the same way."""
+    solver_help = (
+        "NLP solver: ipopt (default), fatrop or sqp, optionally name:key=value,... "
+        "(for example fatrop:max_iter=50 or sqp:qpsol=hpipm)"
+    )
     if repeatable:
         p.add_argument("--method", action="append", metavar="SPEC;SPEC", help=method_help)
+        p.add_argument(
+            "--solver",
+            action="append",
+            metavar="SPEC;SPEC",
+            help=solver_help + "; several separated by ';' (repeatable)",
+        )
         p.add_argument(
             "-N", "--intervals", action="append", metavar="10,20,50", help=intervals_help
         )
@@ -79,9 +91,16 @@ def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = Fals
         _alias(p, "--N", "-N/--intervals", "intervals", append=True, metavar="10,20,50")
     else:
         p.add_argument("--method", default="multiple_shooting", metavar="SPEC", help=method_help)
+        p.add_argument("--solver", default="ipopt", metavar="SPEC", help=solver_help)
         p.add_argument(
             "-N", "--intervals", type=int, default=None, metavar="N", help=intervals_help
         )
+    p.add_argument(
+        "--compiled",
+        action="store_true",
+        help="compile the NLP functions to C with the system compiler (cached on disk, "
+        "NMPC_CACHE_DIR)",
+    )
     p.add_argument(
         "--solver-option",
         action="append",
@@ -103,6 +122,7 @@ def _solve_parser(sub) -> None:
         "print the solution's summary and its re-simulation error, or solve it by an exact\n"
         "method (hjb, pontryagin) where that applies.",
         "  nmpc solve cartpole_swingup --method collocation:degree=3,scheme=radau -N 40\n"
+        "  nmpc solve cartpole_swingup --solver fatrop --compiled\n"
         "  nmpc solve cartpole_swingup --solver-option max_iter=50 --plot swingup.png\n"
         "  nmpc solve min_time_double_integrator --method pontryagin --plot pmp.png\n"
         "  nmpc solve min_time_double_integrator --method hjb:nodes=121 --plot hjb.png",

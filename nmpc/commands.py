@@ -42,6 +42,8 @@ def solve_exact(ocp, args: argparse.Namespace, x0=None) -> int:
         name,
         {
             "-N/--intervals": args.intervals is not None,
+            "--solver": args.solver != "ipopt",
+            "--compiled": args.compiled,
             "--solver-option": args.solver_option,
             "--out": args.out,
         },
@@ -78,7 +80,7 @@ def solve_exact(ocp, args: argparse.Namespace, x0=None) -> int:
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve one library problem; print the summary (exit 1 if the solver failed)."""
     from .ocp.library import get_problem
-    from .transcription import get_method, resimulate, solve
+    from .transcription import get_method, get_solver, resimulate, solve
     from .transcription.base import parse_options
 
     ocp = get_problem(args.problem)
@@ -88,7 +90,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         return solve_exact(ocp, args, x0)
     N = args.intervals if args.intervals is not None else ocp.meta.get("N", 50)
     method = get_method(args.method, N=N)
-    sol = solve(ocp, method, x0=x0, options=parse_options(args.solver_option), verbose=args.verbose)
+    solver = get_solver(args.solver, **parse_options(args.solver_option))
+    sol = solve(ocp, method, x0=x0, solver=solver, compiled=args.compiled, verbose=args.verbose)
     print(f"problem     {args.problem}: {ocp.meta.get('description', '')}")
     print(sol.summary())
     if sol.success:
@@ -111,7 +114,7 @@ def listing() -> dict[str, dict[str, str]]:
     from .benchmarks.problems import describe_scenario, scenario_names
     from .ocp.library import PROBLEMS, get_problem
     from .sims.scenarios import SCENARIOS
-    from .transcription import METHODS
+    from .transcription import METHODS, SOLVERS
 
     def first_line(obj) -> str:
         """The docstring's first clause, without markup."""
@@ -135,6 +138,9 @@ def listing() -> dict[str, dict[str, str]]:
             name: describe_scenario(name) for name in scenario_names()
         },
         "transcriptions (--method NAME[:key=value,...])": methods,
+        "solvers (--solver NAME[:key=value,...])": {
+            name: first_line(cls) for name, cls in sorted(SOLVERS.items())
+        },
         "exact methods (nmpc solve --method NAME[:key=value,...])": dict(EXACT_METHODS),
     }
 

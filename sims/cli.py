@@ -157,6 +157,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
             options=parse_options(args.solver_option),
             verbose=args.verbose,
             callback=video_callback(recorder, stride) if recorder else None,
+            solver=args.solver,
+            compiled=args.compiled,
         )
     finally:
         if recorder is not None:

@@ -110,14 +110,19 @@ def make_controller(
     max_iter: int = 100,
     options: dict | None = None,
     verbose: bool = False,
+    solver: str = "ipopt",
+    compiled: bool = False,
 ) -> Controller:
-    """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, Ipopt ``options``, at
-    most ``max_iter`` iterations per step), offset-free unless ``estimate`` is False."""
+    """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, ``solver`` with its
+    ``options``, at most ``max_iter`` iterations per step, NLP functions ``compiled`` to C or
+    not), offset-free unless ``estimate`` is False."""
     mpc = MPC(
         scn.ocp,
         method,
         N=N or scn.N,
         dt=dt or scn.dt,
+        solver=solver,
+        compiled=compiled,
         options=options,
         max_iter=max_iter,
         verbose=verbose,
@@ -162,14 +167,27 @@ def run(
     callback: Callable[[int, Scenario, Controller], None] | None = None,
     options: dict | None = None,
     verbose: bool = False,
+    solver: str = "ipopt",
+    compiled: bool = False,
 ) -> Run:
     """Build the controller, reset the plant to ``scn.x0`` and run the closed loop.
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
-    ``options`` are solver options of the controller, ``verbose`` prints the solver's output.
+    ``solver`` and its ``options`` solve each step (``compiled``: NLP functions in C),
+    ``verbose`` prints the solver's output.
     """
     start = time.perf_counter()
-    ctrl = make_controller(scn, method, N, dt, estimate, options=options, verbose=verbose)
+    ctrl = make_controller(
+        scn,
+        method,
+        N,
+        dt,
+        estimate,
+        options=options,
+        verbose=verbose,
+        solver=solver,
+        compiled=compiled,
+    )
     build_time = time.perf_counter() - start
     plant = scn.plant
     plant.reset(scn.x0)

@@ -129,10 +129,13 @@ def test_the_nlp_and_solver_are_built_once(monkeypatch):
     monkeypatch.setattr(ca, "nlpsol", lambda *a, **k: built.append(a[0]) or real(*a, **k))
     ocp = get_problem("car_circle")
     ctrl = MPC(ocp, "collocation", N=10, dt=0.05)
+    at_build = list(built)
     plant = ModelPlant(ocp)
     plant.reset(np.zeros(4))
     closed_loop(ctrl, plant, steps=15)
-    assert len(built) == 1
+    assert built == at_build  # nothing is built per step
+    # one instance per option set: the cold first solve, the warm-start options after it
+    assert [n for n in at_build if n.startswith("ipopt_")] == ["ipopt_cold", "ipopt_warm"]
 
 
 def test_reference_window_is_sampled_on_the_backend_grid():

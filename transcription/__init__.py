@@ -1,32 +1,52 @@
-"""How an OCP becomes finite: pluggable transcriptions into Ipopt NLPs and their Solution."""
+"""How an OCP becomes finite: pluggable transcriptions into NLPs, pluggable NLP solvers, and
+the Solution."""
 
 from .base import METHODS, Context, Transcription, get_method, register
 from .collocation import Collocation
+from .fatrop import Fatrop
 from .integrators import RungeKutta
-from .ipopt import IpoptSolver
+from .ipopt import Ipopt
+from .layout import LayoutError, StageLayout, stage_layout
 from .nlp import NLP, nlp_parameters
+from .nlpsolver import NLPSolver
 from .parametric import PiecewiseConstant, PolynomialControl
 from .shooting import MultipleShooting, SingleShooting
 from .simulate import resimulate
 from .solution import Solution
-from .solve import solve
+from .solve import OCPSolver, prepare, solve
+from .solvers import OUTCOMES, SOLVERS, Solver, SolveResult, get_solver, register_solver
+from .sqp import SQP
 
 __all__ = [
     "METHODS",
     "NLP",
+    "OUTCOMES",
+    "SOLVERS",
+    "SQP",
     "Collocation",
     "Context",
-    "IpoptSolver",
+    "Fatrop",
+    "Ipopt",
+    "LayoutError",
     "MultipleShooting",
+    "NLPSolver",
+    "OCPSolver",
     "PiecewiseConstant",
     "PolynomialControl",
     "RungeKutta",
     "SingleShooting",
     "Solution",
+    "SolveResult",
+    "Solver",
+    "StageLayout",
     "Transcription",
     "get_method",
+    "get_solver",
     "nlp_parameters",
+    "prepare",
     "register",
+    "register_solver",
     "resimulate",
     "solve",
+    "stage_layout",
 ]

@@ -1,134 +1,106 @@
-"""The Ipopt solve: one ``nlpsol`` per NLP, built once and called many times."""
+"""Ipopt (CasADi's 'ipopt' plugin): the default solver and the reference for the others."""
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
+import functools
+import os
+import re
+import tempfile
 
 import casadi as ca
-import numpy as np
 
-from .nlp import NLP
+from .solvers import Solver, register_solver, unified_outcome
 
-#: nlpsol options that are not Ipopt's own (everything else goes to Ipopt).
-CASADI_OPTIONS = {
-    "expand",
-    "jit",
-    "jit_options",
-    "compiler",
-    "error_on_fail",
-    "print_time",
-    "calc_lam_p",
-    "calc_lam_x",
-    "bound_consistency",
-    "verbose",
-    "record_time",
+#: Ipopt's return statuses by outcome (the rest come from CasADi's unified status)
+_OUTCOMES = {
+    "Solve_Succeeded": "success",
+    "Feasible_Point_Found": "success",
+    "Solved_To_Acceptable_Level": "acceptable",
+    "Maximum_Iterations_Exceeded": "max_iter",
+    "Maximum_WallTime_Exceeded": "max_time",
+    "Maximum_CpuTime_Exceeded": "max_time",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Restoration_Failed": "infeasible",
+    "Invalid_Number_Detected": "invalid_number",
 }
 
 
-@dataclass
-class SolveResult:
-    """What one Ipopt call returned."""
-
-    w: np.ndarray
-    f: float
-    g: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-    success: bool
-    status: str
-    iterations: int
-    solve_time: float
-    stats: dict
-
-
-def solver_options(options: dict | None, verbose: bool = False) -> dict:
-    """nlpsol options: quiet by default; keys 'ipopt.name' or bare Ipopt names go to Ipopt."""
-    opts: dict = {"print_time": False, "ipopt": {"print_level": 5 if verbose else 0, "sb": "yes"}}
-    for key, value in (options or {}).items():
-        if key.startswith("ipopt."):
-            opts["ipopt"][key[6:]] = value
-        elif key in CASADI_OPTIONS:
-            opts[key] = value
-        else:
-            opts["ipopt"][key] = value
-    return opts
-
-
-class IpoptSolver:
-    """Ipopt on an NLP: ``solve(p, w0, lam_x0, lam_g0)`` never raises a CasADi error.
-
-    Success is Ipopt's 'Solve_Succeeded' or 'Solved_To_Acceptable_Level' (its acceptable
-    tolerances, 'acceptable_tol' and friends); the status string tells them apart.
-    """
-
-    def __init__(self, nlp: NLP, options: dict | None = None, verbose: bool = False) -> None:
-        self.nlp = nlp
-        start = time.perf_counter()
-        problem = {"x": nlp.w, "f": nlp.f, "g": nlp.g, "p": nlp.p}
-        self.solver = ca.nlpsol("nmpc", "ipopt", problem, solver_options(options, verbose))
-        self.build_time = time.perf_counter() - start
-
-    def solve(
-        self,
-        p: np.ndarray,
-        w0: np.ndarray,
-        lam_x0: np.ndarray | None = None,
-        lam_g0: np.ndarray | None = None,
-        lbw: np.ndarray | None = None,
-        ubw: np.ndarray | None = None,
-    ) -> SolveResult:
-        nlp = self.nlp
-        args = dict(
-            x0=w0,
-            p=p,
-            lbx=nlp.lbw if lbw is None else lbw,
-            ubx=nlp.ubw if ubw is None else ubw,
-            lbg=nlp.lbg,
-            ubg=nlp.ubg,
-        )
-        if lam_x0 is not None:
-            args["lam_x0"] = lam_x0
-        if lam_g0 is not None:
-            args["lam_g0"] = lam_g0
-        start = time.perf_counter()
-        try:
-            out = self.solver(**args)
-        except RuntimeError as err:  # evaluation errors surface here
-            elapsed = time.perf_counter() - start
-            nan = np.full(nlp.nw, np.nan)
-            return SolveResult(
-                nan,
-                np.nan,
-                np.full(nlp.ng, np.nan),
-                nan,
-                np.full(nlp.ng, np.nan),
-                False,
-                f"Error: {str(err).splitlines()[0][:200]}",
-                0,
-                elapsed,
-                {},
-            )
-        elapsed = time.perf_counter() - start
-        stats = self.solver.stats()
-        return SolveResult(
-            w=np.array(out["x"]).ravel(),
-            f=float(out["f"]),
-            g=np.array(out["g"]).ravel(),
-            lam_x=np.array(out["lam_x"]).ravel(),
-            lam_g=np.array(out["lam_g"]).ravel(),
-            success=bool(stats.get("success", False))
-            or stats.get("return_status") == "Solved_To_Acceptable_Level",
-            status=str(stats.get("return_status", "unknown")),
-            iterations=int(stats.get("iter_count", 0)),
-            solve_time=elapsed,
-            stats=stats,
-        )
+@functools.cache
+def ipopt_options() -> dict[str, str]:
+    """Ipopt's own options with their types ('int', 'float', 'str:a|b|...'), from the
+    documentation the Ipopt inside CasADi writes of itself (print_options_documentation)."""
+    x = ca.SX.sym("x")
+    fd, path = tempfile.mkstemp(suffix=".txt", prefix="nmpc-ipopt-")
+    os.close(fd)
+    try:
+        doc = {
+            "print_options_documentation": "yes",
+            "print_options_mode": "doxygen",
+            "print_advanced_options": "yes",
+            "output_file": path,
+            "file_print_level": 5,
+            "print_level": 0,
+            "sb": "yes",
+        }
+        ca.nlpsol("doc", "ipopt", {"x": x, "f": x**2}, {"print_time": False, "ipopt": doc})
+        with open(path) as fh:
+            text = fh.read()
+    finally:
+        os.remove(path)
+    types = {"sb": "str:yes|no"}  # an undocumented switch (the banner)
+    for block in text.split("\\anchor OPT_")[1:]:
+        name = block.split("\n", 1)[0].strip()
+        kind = re.search(r"this (integer|real|string) option", block)
+        if kind is None:
+            types[name] = "any"
+            continue
+        kind = {"integer": "int", "real": "float", "string": "str"}[kind[1]]
+        values = re.findall(r"^ - ([^:\s]+):", block.split("Possible values:", 1)[-1], re.M)
+        if kind == "str" and "Possible values:" in block and values and "*" not in values:
+            kind = "str:" + "|".join(values)
+        types[name] = kind
+    return types
 
 
-def constraint_violation(nlp: NLP, w: np.ndarray, g: np.ndarray) -> float:
-    """max(lbg - g, g - ubg, lbw - w, w - ubw, 0): the largest bound or constraint violation."""
-    if not np.all(np.isfinite(w)):
-        return float("inf")
-    parts = [np.zeros(1), nlp.lbg - g, g - nlp.ubg, nlp.lbw - w, w - nlp.ubw]
-    return float(np.max(np.concatenate([np.nan_to_num(p, nan=0.0, neginf=0.0) for p in parts])))
+@register_solver("ipopt")
+class Ipopt(Solver):
+    """Ipopt, the interior-point method (the default and the reference)."""
+
+    plugin = "ipopt"
+    native = "ipopt"
+
+    @classmethod
+    def native_option_types(cls) -> dict[str, str]:
+        return ipopt_options()
+
+    def quiet_options(self, verbose: bool) -> dict:
+        return {"print_time": False, "ipopt": {"print_level": 5 if verbose else 0, "sb": "yes"}}
+
+    def warm_start_options(self) -> dict:
+        """Start at the given primal-dual point, pushed only 1e-9 off the bounds."""
+        return {
+            "warm_start_init_point": "yes",
+            "warm_start_bound_push": 1e-9,
+            "warm_start_bound_frac": 1e-9,
+            "warm_start_slack_bound_push": 1e-9,
+            "warm_start_slack_bound_frac": 1e-9,
+            "warm_start_mult_bound_push": 1e-9,
+            "mu_strategy": "adaptive",
+        }
+
+    def limit_options(self, max_iter: int | None, max_time: float | None) -> dict:
+        opts = {} if max_iter is None else {"max_iter": int(max_iter)}
+        return opts if max_time is None else {**opts, "max_wall_time": float(max_time)}
+
+    def shared_functions(self) -> dict[str, str]:
+        return {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+
+    def codegen_key(self, top: dict, native: dict) -> dict:
+        key = super().codegen_key(top, native)
+        if "hessian_approximation" in native:
+            key["hessian_approximation"] = native["hessian_approximation"]
+        return key
+
+    def outcome(self, stats: dict) -> tuple[str, str]:
+        status = str(stats.get("return_status", "unknown"))
+        return _OUTCOMES.get(status, unified_outcome(stats)), status

@@ -8,8 +8,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .ipopt import SolveResult, constraint_violation
 from .nlp import NLP
+from .solvers import SolveResult
+
+
+def constraint_violation(nlp: NLP, w: np.ndarray, g: np.ndarray) -> float:
+    """max(lbg - g, g - ubg, lbw - w, w - ubw, 0): the largest bound or constraint violation."""
+    if not np.all(np.isfinite(w)):
+        return float("inf")
+    parts = [np.zeros(1), nlp.lbg - g, g - nlp.ubg, nlp.lbw - w, w - nlp.ubw]
+    return float(np.max(np.concatenate([np.nan_to_num(p, nan=0.0, neginf=0.0) for p in parts])))
 
 
 @dataclass
@@ -20,7 +28,9 @@ class Solution:
     x_fine, u_fine`` the backend's dense trajectory (RK substeps, collocation points).
     ``control(t)`` evaluates the control exactly (held, or the backend's polynomial) and
     ``state(t)`` interpolates the dense states linearly. ``constraint_violation`` is
-    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling.
+    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. ``status`` is the
+    solver's own status, ``outcome`` the same for every solver (solvers.OUTCOMES) and
+    ``message`` the solver's whole message.
     """
 
     method: str
@@ -33,6 +43,9 @@ class Solution:
     objective: float
     success: bool
     status: str
+    outcome: str
+    message: str
+    solver: str
     iterations: int
     solve_time: float
     build_time: float
@@ -45,7 +58,9 @@ class Solution:
     p: np.ndarray = field(repr=False)
 
     @classmethod
-    def from_result(cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float) -> Solution:
+    def from_result(
+        cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float, solver: str = "ipopt"
+    ) -> Solution:
         pr = nlp.prob
         if np.all(np.isfinite(res.w)):
             t, x, u = (np.array(v) for v in nlp.trajectory(res.w, p))
@@ -67,6 +82,9 @@ class Solution:
             objective=res.f,
             success=res.success,
             status=res.status,
+            outcome=res.outcome,
+            message=res.message,
+            solver=solver,
             iterations=res.iterations,
             solve_time=res.solve_time,
             build_time=build_time,
@@ -104,7 +122,8 @@ class Solution:
         flag = "success" if self.success else "FAILED"
         lines = [
             f"method      {self.method}",
-            f"status      {self.status} ({flag})",
+            f"solver      {self.solver}",
+            f"status      {self.status} ({self.outcome}, {flag})",
             f"objective   {self.objective:.6g}",
             f"final time  {self.T:.6g} s",
             f"iterations  {self.iterations}",
@@ -120,7 +139,10 @@ class Solution:
         path = Path(path)
         data = {
             "method": self.method,
+            "solver": self.solver,
             "status": self.status,
+            "outcome": self.outcome,
+            "message": self.message,
             "success": self.success,
             "objective": self.objective,
             "iterations": self.iterations,

@@ -1,18 +1,124 @@
-"""One call from an OCP to a Solution."""
+"""From an OCP to a Solution: prepared once, solved many times.
+
+'prepare' transcribes the OCP and builds the solver once; 'OCPSolver.solve' then only writes
+the parameters and the starting point and calls the solver; 'solve' is the one-call
+convenience; 'OCPSolver.to_function' exports the whole parametric solve as one CasADi
+Function, for use inside other CasADi code.
+"""
 
 from __future__ import annotations
 
 import time
 
+import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP
 
 from .base import Transcription, get_method
 from .guess import initial_guess
-from .ipopt import IpoptSolver
 from .nlp import nlp_parameters
 from .solution import Solution
+from .solvers import Solver, get_solver
+
+
+class OCPSolver:
+    """``ocp`` transcribed by ``method`` and solved by ``solver`` (each a name, class,
+    instance or spec), built once.
+
+    ``options`` are the solver's (checked before anything is built), ``compiled`` compiles
+    the NLP functions to C (cached on disk, see 'codegen'). ``nlp`` is the transcribed NLP,
+    ``solver`` the built 'nlpsolver.NLPSolver', ``build_time`` the seconds both took.
+    """
+
+    def __init__(
+        self,
+        ocp: OCP,
+        method: str | Transcription | type[Transcription] = "multiple_shooting",
+        N: int | None = None,
+        *,
+        solver: str | Solver | type[Solver] = "ipopt",
+        options: dict | None = None,
+        compiled: bool = False,
+        verbose: bool = False,
+        **method_options,
+    ) -> None:
+        if not isinstance(ocp, OCP):
+            raise TypeError(f"expected an OCP, got {type(ocp).__name__}")
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict of solver options, got {options!r}")
+        if N is not None:
+            method_options["N"] = N
+        self.method = get_method(method, **method_options)
+        spec = get_solver(solver, **(options or {}))
+        start = time.perf_counter()
+        self.nlp = self.method.transcribe(ocp)
+        self.solver = spec.prepare(self.nlp, compiled=bool(compiled), verbose=verbose)
+        self.build_time = time.perf_counter() - start
+
+    def parameters(self, x0=None, params: dict | None = None, t0: float | None = None):
+        """The NLP parameter vector [t0, x0, p, reference samples]."""
+        return nlp_parameters(self.nlp, x0, params, t0)
+
+    def solve(
+        self,
+        x0=None,
+        params: dict | None = None,
+        guess: Solution | None = None,
+        t0: float | None = None,
+    ) -> Solution:
+        """Solve from ``x0`` (a parametric initial state) with parameter values ``params``
+        at start time ``t0``, starting from ``guess`` (a Solution of any backend) or the
+        OCP's declared guess. A failed solve is a Solution with ``success`` False."""
+        p = self.parameters(x0, params, t0)
+        x0_num = None if x0 is None else np.asarray(x0, float).ravel()
+        res = self.solver.solve(p, initial_guess(self.nlp, x0_num, guess))
+        return Solution.from_result(self.nlp, res, p, self.build_time, repr(self.solver.solver))
+
+    def to_function(self, name: str = "solve") -> ca.Function:
+        """The parametric solve as one CasADi Function.
+
+        Inputs: 't0', 'x0' (if the initial state is parametric), 'p' (the model
+        parameters), 'r' (the references sampled at t0 + T tau for tau in
+        nlp.reference_taus, nr x len(taus), if any) and 'w0' (the starting point, for
+        example 'initial_guess(nlp, x0)' or a previous 'w'). Outputs: 'x' (nx x N+1 node
+        states), 'u' (nu x N controls), 't' (node times), 'f' (the objective), 'w'.
+        """
+        nlp, pr = self.nlp, self.nlp.prob
+        b = self.solver.buffers
+        t0 = ca.MX.sym("t0")
+        inputs, names, parts = [t0], ["t0"], [t0]
+        if pr.x0_parametric:
+            x0 = ca.MX.sym("x0", pr.nx)
+            inputs, names, parts = [*inputs, x0], [*names, "x0"], [*parts, x0]
+        p = ca.MX.sym("p", pr.np_)
+        inputs, names, parts = [*inputs, p], [*names, "p"], [*parts, p]
+        if pr.nr:
+            r = ca.MX.sym("r", pr.nr, nlp.reference_taus.size)
+            inputs, names, parts = [*inputs, r], [*names, "r"], [*parts, ca.vec(r)]
+        w0 = ca.MX.sym("w0", nlp.nw)
+        P = ca.vertcat(*parts)
+        out = self.solver.function()(
+            x0=w0, p=P, lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"], ubg=b["ubg"]
+        )
+        t, X, U = nlp.trajectory(out["x"], P)
+        return ca.Function(
+            name,
+            [*inputs, w0],
+            [X, U, t, out["f"], out["x"]],
+            [*names, "w0"],
+            ["x", "u", "t", "f", "w"],
+        )
+
+
+def prepare(
+    ocp: OCP,
+    method: str | Transcription | type[Transcription] = "multiple_shooting",
+    N: int | None = None,
+    **kwargs,
+) -> OCPSolver:
+    """An 'OCPSolver': transcribe ``ocp`` and build the solver once, to solve many times."""
+    return OCPSolver(ocp, method, N, **kwargs)
 
 
 def solve(
@@ -20,31 +126,36 @@ def solve(
     method: str | Transcription | type[Transcription] = "multiple_shooting",
     N: int | None = None,
     *,
+    solver: str | Solver | type[Solver] = "ipopt",
     x0=None,
     params: dict | None = None,
     t0: float | None = None,
     guess: Solution | None = None,
     options: dict | None = None,
+    compiled: bool = False,
     verbose: bool = False,
     **method_options,
 ) -> Solution:
-    """Transcribe ``ocp`` with ``method`` (a name, class or instance) and solve with Ipopt.
+    """Transcribe ``ocp`` with ``method`` (a name, class or instance) and solve it with
+    ``solver`` ('ipopt', 'fatrop', 'sqp', a class, an instance or a spec such as
+    'fatrop:max_iter=50') in one call: prepare(...).solve(...).
 
-    ``N`` and ``method_options`` configure the backend (``degree=3, scheme='radau'``, ...);
+    ``N`` and ``method_options`` configure the backend (degree=3, scheme='radau', ...);
     ``x0`` sets a parametric initial state, ``params`` parameter values, ``guess`` a starting
-    Solution (of any backend), ``options`` Ipopt options ('max_iter', 'ipopt.tol', ...).
-    A failed solve returns a Solution with ``success`` False and Ipopt's status.
+    Solution (of any backend), ``options`` solver options ('max_iter', 'ipopt.tol', ...),
+    ``compiled`` compiles the NLP functions. A failed solve returns a Solution with
+    ``success`` False and the solver's status.
     """
     if not isinstance(ocp, OCP):
         raise TypeError(f"solve expects an OCP, got {type(ocp).__name__}")
-    if N is not None:
-        method_options["N"] = N
-    tr = get_method(method, **method_options)
-    start = time.perf_counter()
-    nlp = tr.transcribe(ocp)
-    solver = IpoptSolver(nlp, options, verbose)
-    build = time.perf_counter() - start
-    p = nlp_parameters(nlp, x0, params, t0)
-    x0_num = None if x0 is None else np.asarray(x0, float).ravel()
-    res = solver.solve(p, initial_guess(nlp, x0_num, guess))
-    return Solution.from_result(nlp, res, p, build)
+    prepared = OCPSolver(
+        ocp,
+        method,
+        N,
+        solver=solver,
+        options=options,
+        compiled=compiled,
+        verbose=verbose,
+        **method_options,
+    )
+    return prepared.solve(x0=x0, params=params, guess=guess, t0=t0)
