@@ -110,9 +110,11 @@ class ILQR(Controller):
             [x, u, t, R],
             [ca.jacobian(xn, x), ca.jacobian(xn, u), ca.gradient(c, z), ca.hessian(c, z)[0]],
         ).map(self.N)
+        self.derivatives = D  # (X, U, t, R) -> stage Jacobians A, B, cost gradients and Hessians
         xT, rT = ca.SX.sym("xT", self.nx), ca.SX.sym("rT", prob.nr)
         E = prob.E(xT, self.p, self.N * self.dt, rT)
         E_fn = ca.Function("E", [xT, rT], [E, ca.gradient(E, xT), ca.hessian(E, xT)[0]])
+        self._terminal = E_fn  # (x_N, r_N) -> E, its gradient and Hessian
         rollout = self._rollout_function(roll, E_fn)
         iterate = self._iteration_function(D, E_fn, rollout)
         # in place on NumPy buffers, as SX (or compiled C) for speed

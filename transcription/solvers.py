@@ -173,11 +173,15 @@ def nlpsol_option_types(plugin: str, probe: dict) -> dict[str, str]:
 
 @functools.cache
 def conic_option_types(plugin: str) -> dict[str, str]:
-    """The options of CasADi's QP solver ``plugin`` with their types."""
+    """The options of CasADi's QP solver ``plugin`` with their types: every QP solver's
+    (read from a one-variable qrqp instance) and the plugin's own."""
     x = ca.SX.sym("x")
     with contextlib.redirect_stdout(io.StringIO()):
-        qp = ca.qpsol("options", plugin, {"x": x, "f": x**2}, {"print_time": False})
-    return printed_options(qp)
+        qp = ca.qpsol("options", "qrqp", {"x": x, "f": x**2}, {"print_time": False})
+    types = {k: v for k, v in printed_options(qp).items() if k not in ca.conic_options("qrqp")}
+    for name in ca.conic_options(plugin):
+        types[name] = _CASADI_TYPES.get(ca.conic_option_type(plugin, name), "any")
+    return types
 
 
 def check_option(name: str, value, types: dict[str, str], owner: str) -> None:
@@ -287,8 +291,9 @@ class Solver(ABC):
             elif self.native is not None and self.native_option_type(key) is not None:
                 self._check_native(key, value, owner)
                 native[key] = value
-            else:
-                check_option(key, value, self.option_types(), owner)
+            else:  # unknown: suggest among every name this solver takes, bare or prefixed
+                names = {**self.option_types(), **self.native_option_types()}
+                check_option(key, value, names, owner)
         return top, native
 
     def check_casadi_option(self, key: str, value):

@@ -17,7 +17,10 @@ from .solvers import Solver, check_option, conic_option_types, register_solver, 
 _QP_DEFAULTS = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
-    "hpipm": {},
+    # HPIPM's default residual tolerances stall the SQP line search (P2); tight ones do not
+    "hpipm": {
+        "hpipm": {"res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10}
+    },
 }
 _OUTCOMES = {"Solve_Succeeded": "success", "Maximum_Iterations_Exceeded": "max_iter"}
 
