@@ -10,7 +10,7 @@ problem run here measure the framework's overhead as a ratio in the same run.
 * P2 quadrotor hover and P3 car circle: a multiple-shooting MPC with x0 (and, for P3, the
   reference window) as NLP parameters, warm-started from the previous solution shifted by
   one interval, closed against an RK4 plant with 10 substeps (``closed_loop``); the same NLP
-  solved once from x0 is the open-loop cell (``open_loop``). With solver='fatrop' the NLP
+  solved once from x0 is the open-loop cell ('open_loop'). With solver='fatrop' the NLP
   is written stage by stage, as Fatrop takes it (its dimensions given), and the NLP
   functions are JIT-compiled by CasADi (jit=True, compiler 'shell').
 """
@@ -550,12 +550,15 @@ def closed_loop(
     steps: int | None = None,
     options: dict | None = None,
     solver: str = "ipopt",
+    mpc: BaselineMPC | None = None,
 ) -> dict:
     """P2 or P3 closed against the RK4 plant (10 substeps per step): trajectory, per-step
-    records and J_cl = sum_i l(x_i, u_i, xr(t_i)); ``solver`` 'ipopt' or 'fatrop' (+ JIT)."""
+    records and J_cl = sum_i l(x_i, u_i, xr(t_i)); 'solver' 'ipopt' or 'fatrop' (+ JIT);
+    'mpc' a controller built before (run again from a cold start)."""
     prob = tracking_problem(name)
     steps = prob.steps if steps is None else steps
-    mpc = BaselineMPC(prob, N, dt, options, solver)
+    mpc = BaselineMPC(prob, N, dt, options, solver) if mpc is None else mpc
+    mpc.w = None
     plant = _simulator(prob.f, dt, 10)
     x, xs, us, infos, step_times = prob.x0.copy(), [prob.x0.copy()], [], [], []
     for i in range(steps):

@@ -1,22 +1,22 @@
 """One benchmark cell: a JSON-able spec in, a JSON-able result out.
 
-``run_cell(spec)`` is a pure function of its spec (seeds fixed, no global state kept), so a
+'run_cell(spec)' is a pure function of its spec (seeds fixed, no global state kept), so a
 matrix of specs can be mapped over by any executor: a loop, a process pool, Ray or Dask.
 
-A spec is ``{"mode", "problem", "method", "N", "repeat", "options", "seed", "period", "solver",
-"compiled"}``:
-``mode`` 'open_loop' (one OCP solved cold: ``problem`` from ``benchmarks.problems``) or
-'closed_loop' (``problem`` is a scenario: 'quadrotor_hover', 'car_circle' or
-'mujoco:VEHICLE/NAME'); ``method`` a transcription spec ('collocation:degree=3,scheme=radau')
-or 'baseline' (the hand-written CasADi formulation of ``benchmarks.baseline``; open loop
+A spec is '{"mode", "problem", "method", "N", "repeat", "options", "seed", "period", "solver",
+"compiled"}':
+'mode' 'open_loop' (one OCP solved cold: 'problem' from 'benchmarks.problems') or
+'closed_loop' ('problem' is a scenario: 'quadrotor_hover', 'car_circle' or
+'mujoco:VEHICLE/NAME'); 'method' a transcription spec ('collocation:degree=3,scheme=radau')
+or 'baseline' (the hand-written CasADi formulation of 'benchmarks.baseline'; open loop
 'baseline:transcription=ss|ms|dc', closed loop 'baseline:solver=fatrop' for fatrop with JIT);
-``N`` intervals (None: the problem's own); ``repeat`` timed solves after one warm-up;
-``options`` solver options; ``period`` the control period whose deadline a closed-loop step
-must meet (None: the scenario's dt); ``solver`` a solver spec ('ipopt', 'fatrop',
-'sqp:qpsol=hpipm'); ``compiled`` whether the NLP functions are compiled to C.
+'N' intervals (None: the problem's own); 'repeat' timed solves after one warm-up;
+'options' solver options; 'period' the control period whose deadline a closed-loop step
+must meet (None: the scenario's dt); 'solver' a solver spec ('ipopt', 'fatrop',
+'sqp:qpsol=hpipm'); 'compiled' whether the NLP functions are compiled to C.
 
-A result is ``{"id", "spec", "ok", "error", "metrics", "timing"}``: everything that depends on
-the clock is in ``timing``, so two runs agree on everything else.
+A result is '{"id", "spec", "ok", "error", "metrics", "timing"}': everything that depends on
+the clock is in 'timing', so two runs agree on everything else.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def label(spec: dict) -> str:
 
 
 def run_cell(spec: dict) -> dict:
-    """Run one cell; failures are results too (``ok`` False, ``error`` the message)."""
+    """Run one cell; failures are results too ('ok' False, 'error' the message)."""
     random.seed(spec["seed"])
     np.random.seed(spec["seed"])
     start = time.perf_counter()
@@ -167,7 +167,7 @@ def _fn_eval(stats: dict) -> float:
 
 # -- open loop -----------------------------------------------------------------------------
 def _open_loop(spec: dict) -> tuple[dict, dict]:
-    """Build once, one warm-up solve, ``repeat`` timed solves from the same cold guess."""
+    """Build once, one warm-up solve, 'repeat' timed solves from the same cold guess."""
     from nmpc.transcription import get_method, get_solver, resimulate
     from nmpc.transcription.guess import initial_guess
     from nmpc.transcription.nlp import nlp_parameters
@@ -417,7 +417,7 @@ def _baseline_closed_loop(spec: dict) -> tuple[dict, dict]:
 
 
 def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
-    """A ``sims.scenarios`` scenario run as ``sims.runner.run`` runs it (offset-free MPC,
+    """A 'sims.scenarios' scenario run as 'sims.runner.run' runs it (offset-free MPC,
     at most 100 iterations per step), with the cell's method, N and Ipopt options; the
     tracking RMSE is that of the true plant positions over the scenario's window."""
     from nmpc.mpc import closed_loop

@@ -81,7 +81,7 @@ def build_matrix(
     compiled: bool = False,
 ) -> list[dict]:
     """The cell specs: problems x N x (methods x solvers + baseline), then scenarios x
-    (loop_methods, default ``methods``, x solvers + baseline; with a fatrop solver also the
+    (loop_methods, default 'methods', x solvers + baseline; with a fatrop solver also the
     hand-written fatrop + JIT baseline). N None is the problem's own N."""
     common = {"repeat": repeat, "options": dict(options or {}), "seed": seed}
     solvers = list(solvers)

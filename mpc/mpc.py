@@ -24,6 +24,7 @@ import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
 from nmpc.transcription import get_method, get_solver
+from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.guess import initial_guess
 from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
 
@@ -32,18 +33,18 @@ from .lqr import discrete_lqr, linearize
 
 
 class MPC(Controller):
-    """Model predictive control of ``ocp`` (whose initial state must be parametric).
+    """Model predictive control of 'ocp' (whose initial state must be parametric).
 
-    ``method`` is any transcription and ``solver`` any solver (each a name, class, instance
-    or spec such as 'fatrop:max_iter=50'); ``options`` are the solver's, ``compiled``
-    compiles the NLP functions to C (cached on disk). ``N`` intervals of ``dt`` seconds (the
-    horizon becomes N dt) or the OCP's own horizon. ``terminal_cost='lqr'`` adds
+    'method' is any transcription and 'solver' any solver (each a name, class, instance
+    or spec such as 'fatrop:max_iter=50'); 'options' are the solver's, 'compiled'
+    compiles the NLP functions to C (cached on disk). 'N' intervals of 'dt' seconds (the
+    horizon becomes N dt) or the OCP's own horizon. 'terminal_cost='lqr'' adds
     (x - x_ref)' P (x - x_ref) with P from the discrete algebraic Riccati equation of the
-    sampled linearisation at ``target = (x_ref, u_ref)``, the cost-to-go of the
-    unconstrained problem there (a control Lyapunov function); ``terminal_set=alpha`` adds
-    the terminal constraint (x_N - x_ref)' P (x_N - x_ref) <= alpha. ``max_iter`` and
-    ``max_time`` (seconds of wall time) cap each solve. When a solve fails, the controller
-    applies the next control of the last accepted plan (``fallback``) and flags the step;
+    sampled linearisation at 'target = (x_ref, u_ref)', the cost-to-go of the
+    unconstrained problem there (a control Lyapunov function); 'terminal_set=alpha' adds
+    the terminal constraint (x_N - x_ref)' P (x_N - x_ref) <= alpha. 'max_iter' and
+    'max_time' (seconds of wall time) cap each solve. When a solve fails, the controller
+    applies the next control of the last accepted plan ('fallback') and flags the step;
     without any plan yet it applies the returned iterate's first control if finite, else
     the control guess.
     """
@@ -160,9 +161,9 @@ class MPC(Controller):
         self._shift = self.solver.shift_function(
             nlp.shift_w, nlp.shift_g, self._x0_slot, (self._x0_slot, x0_in_p, self._x0_scale)
         )
-        self._u0 = _first_control_map(nlp)
+        self._first_control = _first_control(nlp, self.prob, b)
         self._ref_times = self.T * nlp.reference_taus
-        self._x_shape, self._u_lb, self._u_ub = (self.nx,), self.prob.u_lb, self.prob.u_ub
+        self._x_shape = (self.nx,)
         self._signals = self.prob.signals
 
     def reset(self) -> None:
@@ -195,7 +196,7 @@ class MPC(Controller):
         return check_state(x, self.nx, "measured state")
 
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
-        """Solve from the measured state ``x`` at time ``t``; return the first control."""
+        """Solve from the measured state 'x' at time 't'; return the first control."""
         x = self._measured(x)
         p = self.parameters(x, float(t), params)
         b = self._b
@@ -213,14 +214,15 @@ class MPC(Controller):
         if res.success:
             # the solution stays in the solver's buffers; res copies it before the next solve
             self._accepted, self._warm, self._since_plan = res, None, 0
-            u = self._u0(b["x"], p)
+            self._first_control.run()
+            u = self._first_control.outputs["u0"].copy()
         else:
             info.fallback = True
             u = self._fallback(res, p)
         if self._accepted is not None:
             info.plan = partial(self._plan_of, self._accepted)
         self.last = info
-        return np.minimum(np.maximum(u, self._u_lb), self._u_ub)
+        return u
 
     def _plan_of(self, res) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The plan of an accepted solve: times, states (N+1, nx), controls (N, nu)."""
@@ -244,12 +246,15 @@ class MPC(Controller):
             b["x"][:], b["lam_x"][:], b["lam_g"][:] = self._warm
             t_plan = np.array(self.nlp.trajectory(acc.w, acc.p)[0]).ravel()
             tau = min((self._since_plan + 0.5) * self.dt / (t_plan[-1] - t_plan[0]), 1.0)
-            return np.array(self.nlp.control(acc.w, acc.p, tau)).ravel()
+            return self._clip(np.array(self.nlp.control(acc.w, acc.p, tau)).ravel())
         if np.all(np.isfinite(res.w)):
-            u = self._u0(res.w, p)
+            u = np.array(self.nlp.control(res.w, p, 0.0)).ravel()
             if np.all(np.isfinite(u)):
-                return u
-        return self.prob.u_guess
+                return self._clip(u)
+        return self._clip(self.prob.u_guess)
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(u, self.prob.u_lb), self.prob.u_ub)
 
     def margins(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
         """[ub - v, v - lb] for the path constraints h and the state and control bounds."""
@@ -269,19 +274,12 @@ class MPC(Controller):
         return None if self._accepted is None else self._plan_of(self._accepted)
 
 
-def _first_control_map(nlp: NLP):
-    """u(t0) from (w, p): w's entries times their scales where u(t0) is a linear function
-    of w alone (held controls, polynomial coefficients), else the control function."""
-    w = ca.MX.sym("w", nlp.nw)
-    P = ca.MX.sym("p", nlp.p.shape[0])
-    u0 = nlp.control(w, P, 0.0)
-    J = ca.jacobian(u0, w)
-    if not ca.depends_on(J, ca.vertcat(w, P)) and not ca.depends_on(u0, P):
-        M, c = (np.array(v) for v in ca.Function("J", [w, P], [ca.densify(J), u0])(0, 0))
-        cols = np.flatnonzero(np.any(M != 0, axis=0))
-        M, c = M[:, cols], c.ravel()
-        if not c.any() and M.shape[1] == M.shape[0] and np.array_equal(M, np.diag(np.diag(M))):
-            scale = np.diag(M).copy()
-            return lambda w, p: w[cols] * scale
-        return lambda w, p: M @ w[cols] + c
-    return lambda w, p: np.array(nlp.control(w, p, 0.0)).ravel()
+def _first_control(nlp: NLP, prob: CompiledOCP, buffers: dict) -> BufferedFunction:
+    """u(t0) of the solution in the solver's output buffer, clipped into the control bounds:
+    for held controls the scaled entries of w at u_0 (an index gather), for polynomial
+    controls the basis at the first node."""
+    control = nlp.control.expand() if nlp.control.is_a("MXFunction") else nlp.control
+    w, p = ca.SX.sym("x", nlp.nw), ca.SX.sym("p", nlp.p.shape[0])
+    u = ca.fmin(ca.fmax(control(w, p, 0.0), ca.DM(prob.u_lb)), ca.DM(prob.u_ub))
+    fn = ca.Function("first_control", [w, p], [ca.densify(u)], ["x", "p"], ["u0"])
+    return BufferedFunction(fn, buffers)

@@ -12,9 +12,9 @@ import numpy as np
 
 
 class BufferedFunction:
-    """``fn`` bound to arrays: write ``inputs[name]`` in place, call, read ``outputs[name]``.
+    """'fn' bound to arrays: write 'inputs[name]' in place, call, read 'outputs[name]'.
 
-    ``arrays`` may supply some of the arrays by name (shared between several functions).
+    'arrays' may supply some of the arrays by name (shared between several functions).
     """
 
     def __init__(self, fn: ca.Function, arrays: dict[str, np.ndarray] | None = None) -> None:

@@ -91,7 +91,7 @@ def _digest(path: Path) -> str:
 
 
 def _valid(directory: Path, key: str) -> Path | None:
-    """The cached library of ``key`` if its manifest and content agree."""
+    """The cached library of 'key' if its manifest and content agree."""
     try:
         manifest = json.loads((directory / f"{key}.json").read_text())
         lib = directory / manifest["library"]
@@ -103,8 +103,8 @@ def _valid(directory: Path, key: str) -> Path | None:
 
 
 def cached_library(parts: list[str], write_source: Callable[[Path], Path]) -> Path | None:
-    """The shared library for the code identified by ``parts``: from the cache, or written
-    by ``write_source(directory) -> C file`` and compiled. None without a compiler."""
+    """The shared library for the code identified by 'parts': from the cache, or written
+    by 'write_source(directory) -> C file' and compiled. None without a compiler."""
     cc = find_compiler()
     if cc is None:
         if not _warned["no_compiler"]:
@@ -154,8 +154,8 @@ def _code(functions: list[ca.Function]) -> str:
 
 
 def nlp_library(solver: Solver, problem: dict, options: dict) -> str | None:
-    """A compiled library of the NLP ``problem`` and the derivatives ``solver`` (built with
-    the CasADi ``options``) evaluates, for ca.nlpsol(name, plugin, library, options)."""
+    """A compiled library of the NLP 'problem' and the derivatives 'solver' (built with
+    the CasADi 'options') evaluates, for ca.nlpsol(name, plugin, library, options)."""
     x, p = problem["x"], problem["p"]
     oracle = ca.Function("nlp", [x, p], [problem["f"], problem["g"]], ["x", "p"], ["f", "g"])
     top, native = solver.split_options(solver.options)
@@ -176,7 +176,7 @@ def nlp_library(solver: Solver, problem: dict, options: dict) -> str | None:
 
 
 def compiled_function(fn: ca.Function) -> ca.Function:
-    """``fn`` compiled (and cached) as a shared library and loaded back; ``fn`` itself
+    """'fn' compiled (and cached) as a shared library and loaded back; 'fn' itself
     without a compiler."""
 
     def write(directory: Path) -> Path:

@@ -48,7 +48,7 @@ def _fatrop_library() -> ctypes.CDLL | None:
 
 
 def fatrop_option_type(name: str) -> str | None:
-    """The type of Fatrop's option ``name`` as Fatrop itself reports it (None: unknown)."""
+    """The type of Fatrop's option 'name' as Fatrop itself reports it (None: unknown)."""
     lib = _fatrop_library()
     if lib is None:
         return "any"

@@ -19,7 +19,7 @@ def state_guess(nlp: NLP, x0: np.ndarray | None):
         start = x0 if x0 is not None else pr.x0
         start = np.clip(np.zeros(pr.nx), lo, hi) if start is None else start
         end = pr.x_final if pr.x_final is not None else start
-    return lambda tau: np.clip(start + (end - start) * tau, lo, hi)
+    return lambda tau: np.clip(start + (end - start) * np.asarray(tau)[..., None], lo, hi)
 
 
 def initial_guess(nlp: NLP, x0: np.ndarray | None = None, guess=None) -> np.ndarray:
@@ -27,13 +27,15 @@ def initial_guess(nlp: NLP, x0: np.ndarray | None = None, guess=None) -> np.ndar
     w = nlp.w0.copy()
     if guess is not None:
         return guess_from_solution(nlp, guess, w)
-    xg = state_guess(nlp, x0)
     index, taus = nlp.state_slots
     if taus.size:
-        w[index] = (
-            np.stack([xg(tau) for tau in np.unique(taus)])[np.searchsorted(np.unique(taus), taus)]
-            / nlp.x_scale
-        )
+        pr, xg = nlp.prob, state_guess(nlp, x0)
+        if pr.x_guess is None:  # the straight line, for all slots at once
+            w[index] = xg(taus) / nlp.x_scale
+        else:
+            unique = np.unique(taus)
+            values = np.stack([xg(tau) for tau in unique])
+            w[index] = values[np.searchsorted(unique, taus)] / nlp.x_scale
     return w
 
 

@@ -28,8 +28,8 @@ class LayoutError(ValueError):
 
 @dataclass(frozen=True)
 class StageLayout:
-    """``perm``: g rows in solver order (each stage's gap rows first); per stage the number
-    of states ``nx``, other variables ``nu`` and other constraints ``ng``."""
+    """'perm': g rows in solver order (each stage's gap rows first); per stage the number
+    of states 'nx', other variables 'nu' and other constraints 'ng'."""
 
     perm: np.ndarray
     nx: list[int]
@@ -42,7 +42,7 @@ class StageLayout:
 
 
 def stage_layout(nlp: NLP, solver: str) -> StageLayout:
-    """The stage layout of ``nlp``, or a LayoutError saying which stage breaks it and why."""
+    """The stage layout of 'nlp', or a LayoutError saying which stage breaks it and why."""
 
     def fail(why: str) -> LayoutError:
         return LayoutError(

@@ -28,11 +28,11 @@ if TYPE_CHECKING:
 
 
 class NLPSolver:
-    """``solver`` on ``nlp``: ``solve(p, w0, lam_x0, lam_g0, variant)`` -> SolveResult.
+    """'solver' on 'nlp': 'solve(p, w0, lam_x0, lam_g0, variant)' -> SolveResult.
 
     A solve never raises a solver error: it comes back as an unsuccessful result with the
-    solver's status and whole message. ``buffers`` are the solver's inputs and outputs (g and
-    its multipliers in the solver's row order, 'to_solver'); ``build_time`` is the time spent
+    solver's status and whole message. 'buffers' are the solver's inputs and outputs (g and
+    its multipliers in the solver's row order, 'to_solver'); 'build_time' is the time spent
     building (and compiling).
     """
 
@@ -138,7 +138,7 @@ class NLPSolver:
         lam_g0: np.ndarray | None = None,
         variant: str = "cold",
     ) -> SolveResult:
-        """Solve from ``w0`` (and multipliers, zero if None) with parameters ``p``; an
+        """Solve from 'w0' (and multipliers, zero if None) with parameters 'p'; an
         argument that is the buffer itself ('buffers', lam_g0 in solver order) is left as
         it is, so a caller that writes the buffers in place copies nothing."""
         if self._pending is not None:
@@ -231,7 +231,7 @@ class NLPSolver:
         return BufferedFunction(fn, self.buffers)
 
     def function(self, variant: str = "cold") -> ca.Function:
-        """The CasADi nlpsol of ``variant``."""
+        """The CasADi nlpsol of 'variant'."""
         return self.functions[variant]
 
 

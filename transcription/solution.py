@@ -1,4 +1,4 @@
-"""The ``Solution`` of a transcribed OCP: trajectories, solver statistics and a plot."""
+"""The 'Solution' of a transcribed OCP: trajectories, solver statistics and a plot."""
 
 from __future__ import annotations
 
@@ -22,15 +22,15 @@ def constraint_violation(nlp: NLP, w: np.ndarray, g: np.ndarray) -> float:
 
 @dataclass
 class Solution:
-    """An OCP solution. Arrays are (time, dimension): ``x[k]`` is the state at ``t[k]``.
+    """An OCP solution. Arrays are (time, dimension): 'x[k]' is the state at 't[k]'.
 
-    ``t, x`` are the N+1 nodes, ``u`` the N controls at the interval starts; ``t_fine,
-    x_fine, u_fine`` the backend's dense trajectory (RK substeps, collocation points).
-    ``control(t)`` evaluates the control exactly (held, or the backend's polynomial) and
-    ``state(t)`` interpolates the dense states linearly. ``constraint_violation`` is
-    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. ``status`` is the
-    solver's own status, ``outcome`` the same for every solver (solvers.OUTCOMES) and
-    ``message`` the solver's whole message.
+    't, x' are the N+1 nodes, 'u' the N controls at the interval starts; 't_fine,
+    x_fine, u_fine' the backend's dense trajectory (RK substeps, collocation points).
+    'control(t)' evaluates the control exactly (held, or the backend's polynomial) and
+    'state(t)' interpolates the dense states linearly. 'constraint_violation' is
+    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. 'status' is the
+    solver's own status, 'outcome' the same for every solver (solvers.OUTCOMES) and
+    'message' the solver's whole message.
     """
 
     method: str
@@ -135,7 +135,7 @@ class Solution:
         return "\n".join(lines)
 
     def save(self, path: str | Path) -> None:
-        """Write the trajectories and the summary: ``.npz`` (arrays) or ``.json``."""
+        """Write the trajectories and the summary: '.npz' (arrays) or '.json'."""
         path = Path(path)
         data = {
             "method": self.method,
@@ -168,7 +168,7 @@ class Solution:
             raise ValueError(f"a solution is saved as .npz or .json, got {str(path)!r}")
 
     def plot(self, path: str | None = None, title: str | None = None):
-        """States and controls with their bounds; saved to ``path`` if given (no display)."""
+        """States and controls with their bounds; saved to 'path' if given (no display)."""
         import matplotlib
 
         if path is not None:

@@ -23,12 +23,12 @@ from .solvers import Solver, get_solver
 
 
 class OCPSolver:
-    """``ocp`` transcribed by ``method`` and solved by ``solver`` (each a name, class,
+    """'ocp' transcribed by 'method' and solved by 'solver' (each a name, class,
     instance or spec), built once.
 
-    ``options`` are the solver's (checked before anything is built), ``compiled`` compiles
-    the NLP functions to C (cached on disk, see 'codegen'). ``nlp`` is the transcribed NLP,
-    ``solver`` the built 'nlpsolver.NLPSolver', ``build_time`` the seconds both took.
+    'options' are the solver's (checked before anything is built), 'compiled' compiles
+    the NLP functions to C (cached on disk, see 'codegen'). 'nlp' is the transcribed NLP,
+    'solver' the built 'nlpsolver.NLPSolver', 'build_time' the seconds both took.
     """
 
     def __init__(
@@ -67,9 +67,9 @@ class OCPSolver:
         guess: Solution | None = None,
         t0: float | None = None,
     ) -> Solution:
-        """Solve from ``x0`` (a parametric initial state) with parameter values ``params``
-        at start time ``t0``, starting from ``guess`` (a Solution of any backend) or the
-        OCP's declared guess. A failed solve is a Solution with ``success`` False."""
+        """Solve from 'x0' (a parametric initial state) with parameter values 'params'
+        at start time 't0', starting from 'guess' (a Solution of any backend) or the
+        OCP's declared guess. A failed solve is a Solution with 'success' False."""
         p = self.parameters(x0, params, t0)
         x0_num = None if x0 is None else np.asarray(x0, float).ravel()
         res = self.solver.solve(p, initial_guess(self.nlp, x0_num, guess))
@@ -117,7 +117,7 @@ def prepare(
     N: int | None = None,
     **kwargs,
 ) -> OCPSolver:
-    """An 'OCPSolver': transcribe ``ocp`` and build the solver once, to solve many times."""
+    """An 'OCPSolver': transcribe 'ocp' and build the solver once, to solve many times."""
     return OCPSolver(ocp, method, N, **kwargs)
 
 
@@ -136,15 +136,15 @@ def solve(
     verbose: bool = False,
     **method_options,
 ) -> Solution:
-    """Transcribe ``ocp`` with ``method`` (a name, class or instance) and solve it with
-    ``solver`` ('ipopt', 'fatrop', 'sqp', a class, an instance or a spec such as
+    """Transcribe 'ocp' with 'method' (a name, class or instance) and solve it with
+    'solver' ('ipopt', 'fatrop', 'sqp', a class, an instance or a spec such as
     'fatrop:max_iter=50') in one call: prepare(...).solve(...).
 
-    ``N`` and ``method_options`` configure the backend (degree=3, scheme='radau', ...);
-    ``x0`` sets a parametric initial state, ``params`` parameter values, ``guess`` a starting
-    Solution (of any backend), ``options`` solver options ('max_iter', 'ipopt.tol', ...),
-    ``compiled`` compiles the NLP functions. A failed solve returns a Solution with
-    ``success`` False and the solver's status.
+    'N' and 'method_options' configure the backend (degree=3, scheme='radau', ...);
+    'x0' sets a parametric initial state, 'params' parameter values, 'guess' a starting
+    Solution (of any backend), 'options' solver options ('max_iter', 'ipopt.tol', ...),
+    'compiled' compiles the NLP functions. A failed solve returns a Solution with
+    'success' False and the solver's status.
     """
     if not isinstance(ocp, OCP):
         raise TypeError(f"solve expects an OCP, got {type(ocp).__name__}")

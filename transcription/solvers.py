@@ -53,7 +53,7 @@ _OPTION_TYPES: dict[str, dict[str, str]] = {}
 
 
 def register_solver(name: str) -> Callable[[type[Solver]], type[Solver]]:
-    """Class decorator: make a solver plugin selectable as ``solver=name``."""
+    """Class decorator: make a solver plugin selectable as 'solver=name'."""
 
     def deco(cls: type[Solver]) -> type[Solver]:
         if name in SOLVERS and SOLVERS[name] is not cls:
@@ -67,7 +67,7 @@ def register_solver(name: str) -> Callable[[type[Solver]], type[Solver]]:
 
 def get_solver(solver: str | Solver | type[Solver] = "ipopt", **options) -> Solver:
     """Resolve a name (optionally 'name:key=value,...'), class or instance into an instance;
-    ``options`` are added to (and override) the spec's or the instance's."""
+    'options' are added to (and override) the spec's or the instance's."""
     if isinstance(solver, Solver):
         return solver.replace(**options) if options else solver
     if isinstance(solver, type) and issubclass(solver, Solver):
@@ -163,8 +163,8 @@ def printed_options(function: ca.Function) -> dict[str, str]:
 
 
 def nlpsol_option_types(plugin: str, probe: dict) -> dict[str, str]:
-    """The options CasADi's nlpsol ``plugin`` takes (its own and every nlpsol's) with their
-    types, read from a one-variable instance built with the ``probe`` options."""
+    """The options CasADi's nlpsol 'plugin' takes (its own and every nlpsol's) with their
+    types, read from a one-variable instance built with the 'probe' options."""
     x = ca.SX.sym("x")
     with contextlib.redirect_stdout(io.StringIO()):
         solver = ca.nlpsol("options", plugin, {"x": x, "f": x**2}, {"print_time": False, **probe})
@@ -173,7 +173,7 @@ def nlpsol_option_types(plugin: str, probe: dict) -> dict[str, str]:
 
 @functools.cache
 def conic_option_types(plugin: str) -> dict[str, str]:
-    """The options of CasADi's QP solver ``plugin`` with their types: every QP solver's
+    """The options of CasADi's QP solver 'plugin' with their types: every QP solver's
     (read from a one-variable qrqp instance) and the plugin's own."""
     x = ca.SX.sym("x")
     with contextlib.redirect_stdout(io.StringIO()):
@@ -185,7 +185,7 @@ def conic_option_types(plugin: str) -> dict[str, str]:
 
 
 def check_option(name: str, value, types: dict[str, str], owner: str) -> None:
-    """A ValueError for an unknown ``name`` (suggesting the closest valid names), a TypeError
+    """A ValueError for an unknown 'name' (suggesting the closest valid names), a TypeError
     for a value of the wrong type."""
     if name not in types:
         close = difflib.get_close_matches(name, list(types), n=3, cutoff=0.6)
@@ -210,8 +210,8 @@ class Solver(ABC):
 
     Option names are CasADi's nlpsol options of the plugin ('expand', 'max_iter' for SQP)
     or the plugin's own (bare, 'max_iter' for Ipopt, or prefixed, 'ipopt.max_iter'); a bare
-    name CasADi takes is CasADi's. Types are ``'int'``, ``'float'``, ``'bool'``, ``'str'``
-    (``'str:a|b'`` lists the valid values), ``'dict'``, ``'list'`` or ``'Function'``.
+    name CasADi takes is CasADi's. Types are ''int'', ''float'', ''bool'', ''str''
+    (''str:a|b'' lists the valid values), ''dict'', ''list'' or ''Function''.
     """
 
     name: ClassVar[str] = ""
@@ -315,7 +315,7 @@ class Solver(ABC):
         return {}
 
     def limit_options(self, max_iter: int | None, max_time: float | None) -> dict:
-        """Options that cap one solve at ``max_iter`` iterations and ``max_time`` seconds."""
+        """Options that cap one solve at 'max_iter' iterations and 'max_time' seconds."""
         if max_time is not None:
             raise ValueError(f"the {self.name} solver has no wall-time limit (max_time)")
         return {} if max_iter is None else {"max_iter": int(max_iter)}
@@ -325,7 +325,7 @@ class Solver(ABC):
         return None
 
     def add_structure(self, options: dict, layout: StageLayout | None) -> dict:
-        """``options`` with the stage structure passed on (unchanged by default)."""
+        """'options' with the stage structure passed on (unchanged by default)."""
         return options
 
     def shared_functions(self) -> dict[str, str]:
@@ -346,7 +346,7 @@ class Solver(ABC):
         self, options: dict, verbose: bool = False, layout: StageLayout | None = None
     ) -> dict:
         """The CasADi option dictionary: quiet defaults (and error_on_fail, so a successful
-        solve needs no statistics), then ``options`` (split and checked), the plugin's own
+        solve needs no statistics), then 'options' (split and checked), the plugin's own
         options nested under its key, the stage structure."""
         top, native = self.split_options(options)
         base = {**self.quiet_options(verbose), "error_on_fail": True}
@@ -362,8 +362,8 @@ class Solver(ABC):
         verbose: bool = False,
         variants: dict[str, dict] | None = None,
     ) -> NLPSolver:
-        """This solver built on ``nlp``: one CasADi instance per distinct option set of
-        ``variants`` (name -> options added to the solver's; default one, 'cold')."""
+        """This solver built on 'nlp': one CasADi instance per distinct option set of
+        'variants' (name -> options added to the solver's; default one, 'cold')."""
         from .nlpsolver import NLPSolver
 
         return NLPSolver(self, nlp, compiled=compiled, verbose=verbose, variants=variants)

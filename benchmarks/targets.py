@@ -1,0 +1,373 @@
+"""The speed targets of issue 10, measured as ratios against hand-written CasADi in one run.
+
+Every closed loop is repeated (nmpc and the baseline interleaved, so both see the same load);
+a step's time is its minimum over the repeats, a loop's time the median over its steps. The
+machine load (os.getloadavg) is reported before and after.
+
+  1  default MPC (Ipopt) per step / hand-written Ipopt per step, P2 and P3 (target <= 0.5)
+  2  fatrop with compiled functions / hand-written fatrop + JIT, P2 and P3 (target <= 1.0)
+  3  Python overhead of the default MPC step (step - solver call), median on P2 (<= 50 us)
+  4  build time of a compiled P2 controller in a fresh process, its library cached (< 1 s)
+  5  repeated P1 solves of a prepared solver / repeated hand-written nlpsol calls (<= 1.1)
+  6  single-shooting build, cart-pole, N = 200, 4 RK4 substeps: time and peak memory in a
+     subprocess (< 5 s, < 1 GB; stopped at 60 s or 2 GB)
+  7  iLQR on P3: median and p95 step (< 2 ms, < 10 ms)
+  8  first (cold) MPC step on P3: its Ipopt iterations / a default cold Ipopt solve's (== 1)
+
+    python -m nmpc.benchmarks.targets [--repeat 3] [--out targets.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+
+from . import baseline
+from .problems import MODEL_SCENARIOS
+
+LOOPS = ("quadrotor_hover", "car_circle")
+
+
+def _loop_cost(ocp, tr) -> float:
+    """J_cl = sum_i l(x_i, u_i, xr(t_i)) with the problem's Q and R."""
+    m = ocp.meta
+    ref = m["xr"](tr.t) if "xr" in m else np.tile(m["xref"], (len(tr.t), 1))
+    uref = m["ur"] if "ur" in m else m["uref"]
+    E, dU = tr.x[:-1] - ref[:-1], tr.u - uref
+    return float(np.einsum("ij,jk,ik->", E, m["Q"], E) + np.einsum("ij,jk,ik->", dU, m["R"], dU))
+
+
+def _nmpc_loop(ctrl, ocp, name: str) -> dict:
+    from nmpc.mpc import ModelPlant, closed_loop
+
+    ctrl.reset()
+    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+    plant.reset(ocp.meta["x0"])
+    tr = closed_loop(ctrl, plant, steps=MODEL_SCENARIOS[name]["steps"])
+    return {
+        "step": tr.step_time,
+        "solve": tr.solve_time,
+        "iterations": tr.iterations,
+        "cost": _loop_cost(ocp, tr),
+        "failed": int((~tr.success).sum()),
+    }
+
+
+def _baseline_loop(mpc, name: str) -> dict:
+    r = baseline.closed_loop(name, mpc=mpc)
+    return {
+        "step": r["step_time"],
+        "solve": np.array([s["solve_time"] for s in r["steps"]]),
+        "iterations": np.array([s["iterations"] for s in r["steps"]]),
+        "cost": r["closed_loop_cost"],
+        "failed": sum(not s["success"] for s in r["steps"]),
+    }
+
+
+def _summary(runs: list[dict]) -> dict:
+    """Per-step minimum over the repeats, then the median over the steps."""
+    step = np.min([r["step"] for r in runs], axis=0)
+    over = np.min([r["step"] - r["solve"] for r in runs], axis=0)
+    return {
+        "step_median": float(np.median(step)),
+        "step_p95": float(np.percentile(step, 95)),
+        "overhead_median": float(np.median(over)),
+        "iterations_median": float(np.median(runs[0]["iterations"])),
+        "cost": runs[0]["cost"],
+        "failed": runs[0]["failed"],
+    }
+
+
+def compare_loops(name: str, solver: str, repeat: int) -> dict:
+    """nmpc (Ipopt interpreted, or fatrop compiled) against its hand-written baseline."""
+    from nmpc.mpc import MPC
+    from nmpc.ocp.library import get_problem
+
+    ocp = get_problem(name)
+    N, dt = ocp.meta["N"], ocp.meta["dt"]
+    start = time.perf_counter()
+    ctrl = MPC(ocp, "multiple_shooting", N=N, dt=dt, solver=solver, compiled=solver != "ipopt")
+    build = time.perf_counter() - start
+    base = baseline.BaselineMPC(baseline.tracking_problem(name), N, dt, solver=solver)
+    ours, theirs = [], []
+    for _ in range(repeat):
+        ours.append(_nmpc_loop(ctrl, ocp, name))
+        theirs.append(_baseline_loop(base, name))
+    a, b = _summary(ours), _summary(theirs)
+    return {
+        "nmpc": {**a, "build_time": build},
+        "baseline": {**b, "build_time": base.build_time},
+        "ratio": a["step_median"] / b["step_median"],
+        "cost_gap": abs(a["cost"] - b["cost"]) / abs(b["cost"]),
+    }
+
+
+def second_start(name: str = "quadrotor_hover") -> dict:
+    """Build a compiled fatrop controller twice, each in a fresh process: the first fills
+    the cache (if needed), the second's constructor time is the target's."""
+    script = textwrap.dedent(
+        f"""
+        import json, time
+        t0 = time.perf_counter()
+        from nmpc.mpc import MPC
+        from nmpc.ocp.library import get_problem
+        from nmpc.transcription import codegen
+        ocp = get_problem({name!r})
+        t1 = time.perf_counter()
+        MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="fatrop", compiled=True)
+        t2 = time.perf_counter()
+        print(json.dumps({{"import": t1 - t0, "build": t2 - t1,
+                          "compilations": codegen.compilations()}}))
+        """
+    )
+    runs = []
+    for _ in range(2):
+        out = subprocess.run(
+            [sys.executable, "-c", script], capture_output=True, text=True, check=True
+        )
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return {"first": runs[0], "second": runs[1]}
+
+
+def prepared_repeats(repeat: int) -> dict:
+    """P1 (MS, N = 50) solved 'repeat' times from its cold guess: a prepared OCPSolver
+    against the hand-written nlpsol called with the same arguments each time."""
+    import casadi as ca
+
+    from nmpc.ocp.library import get_problem
+    from nmpc.transcription import prepare
+
+    prepared = prepare(get_problem("cartpole_swingup"), "multiple_shooting", N=50)
+    pb = baseline.swingup_problem("ms", 50)
+    solver = ca.nlpsol("baseline", "ipopt", pb.nlp, baseline._options(None))
+    args = dict(x0=pb.w0, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
+    ours, theirs = [], []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        sol = prepared.solve()
+        ours.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        solver(**args)
+        theirs.append(time.perf_counter() - start)
+    a, b = float(np.median(ours)), float(np.median(theirs))
+    return {
+        "prepared_median": a,
+        "nlpsol_median": b,
+        "ratio": a / b,
+        "iterations": [sol.iterations, int(solver.stats()["iter_count"])],
+    }
+
+
+def single_shooting_build(timeout: float = 60.0, memory: int = 2 << 30) -> dict:
+    """Build time and peak resident memory of single shooting on the cart-pole at N = 200
+    with 4 RK4 substeps (NLP and Ipopt solver), in a subprocess stopped when it passes
+    ``timeout`` seconds or ``memory`` bytes (the machine is shared)."""
+    script = textwrap.dedent(
+        """
+        import json, resource, time
+        from nmpc.ocp.library import get_problem
+        from nmpc.transcription import prepare
+        ocp = get_problem("cartpole_swingup")
+        t = time.perf_counter()
+        prepare(ocp, "single_shooting", N=200, substeps=4)
+        build = time.perf_counter() - t
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        print(json.dumps({"build_time": build, "peak_memory": rss}))
+        """
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    start, peak = time.perf_counter(), 0
+    while proc.poll() is None:
+        peak = max(peak, _resident(proc.pid))
+        elapsed = time.perf_counter() - start
+        if elapsed > timeout or peak > memory:
+            proc.kill()
+            proc.wait()
+            why = f"over {timeout:.0f} s" if elapsed > timeout else f"over {memory / 2**30:.0f} GB"
+            return {"build_time": None, "peak_memory": peak, "error": f"stopped: {why}"}
+        time.sleep(0.1)
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        tail = (err.strip().splitlines() or [""])[-1]
+        return {"build_time": None, "peak_memory": peak, "error": f"failed: {tail[:120]}"}
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _resident(pid: int) -> int:
+    """A process's resident memory in bytes (0 where /proc is not there)."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def ilqr_loop(repeat: int) -> dict:
+    """iLQR on P3's closed loop."""
+    from nmpc.mpc import ModelPlant, closed_loop
+    from nmpc.mpc.ilqr import ILQR
+    from nmpc.ocp.library import get_problem
+
+    ocp = get_problem("car_circle")
+    ctrl = ILQR(ocp, N=20, dt=0.05)
+    steps = []
+    for _ in range(repeat):
+        ctrl.reset()
+        plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+        plant.reset(ocp.meta["x0"])
+        steps.append(closed_loop(ctrl, plant, steps=MODEL_SCENARIOS["car_circle"]["steps"]))
+    step = np.min([tr.step_time for tr in steps], axis=0)
+    return {"median": float(np.median(step)), "p95": float(np.percentile(step, 95))}
+
+
+def cold_first_step() -> dict:
+    """P3: the MPC's first step against a default cold solve of the same NLP."""
+    from nmpc.mpc import MPC
+    from nmpc.ocp.library import get_problem
+    from nmpc.transcription import solve
+
+    ocp = get_problem("car_circle")
+    x0 = ocp.meta["x0"]
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
+    ctrl.step(x0, 0.0)
+    sol = solve(ocp, "multiple_shooting", N=20, x0=x0, t0=0.0)
+    return {"mpc_first_step": ctrl.last.iterations, "cold_solve": sol.iterations}
+
+
+def run(repeat: int = 3) -> dict:
+    """Every target in one run."""
+    load = [os.getloadavg()]
+    out: dict = {"repeat": repeat}
+    for name in LOOPS:
+        out[f"ipopt_{name}"] = compare_loops(name, "ipopt", repeat)
+        out[f"fatrop_{name}"] = compare_loops(name, "fatrop", repeat)
+    out["second_start"] = second_start()
+    out["prepared"] = prepared_repeats(10 * repeat)
+    out["single_shooting"] = single_shooting_build()
+    out["ilqr"] = ilqr_loop(repeat)
+    out["cold_step"] = cold_first_step()
+    load.append(os.getloadavg())
+    out["load"] = {"before": list(load[0]), "after": list(load[1]), "cpus": os.cpu_count()}
+    return out
+
+
+def table(r: dict) -> list[tuple[str, str, str, str]]:
+    """(target, measured, goal, met) rows."""
+
+    def ms(v):
+        return "-" if v is None else f"{1e3 * v:.2f} ms"
+
+    rows = []
+    for i, (solver, goal) in enumerate((("ipopt", 0.5), ("fatrop", 1.0)), start=1):
+        for name, short in zip(LOOPS, ("P2", "P3"), strict=True):
+            c = r[f"{solver}_{name}"]
+            rows.append(
+                (
+                    f"{i}. {solver} {short} per step / hand-written"
+                    + (" fatrop + JIT" if solver == "fatrop" else " Ipopt"),
+                    f"{c['ratio']:.2f}x ({ms(c['nmpc']['step_median'])} / "
+                    f"{ms(c['baseline']['step_median'])}; J_cl gap {c['cost_gap']:.0e})",
+                    f"<= {goal}x, J_cl to 1e-6",
+                    "yes" if c["ratio"] <= goal and c["cost_gap"] <= 1e-6 else "NO",
+                )
+            )
+    over = r["ipopt_quadrotor_hover"]["nmpc"]["overhead_median"]
+    rows.append(
+        (
+            "3. Python overhead per step, P2",
+            f"{over * 1e6:.0f} us",
+            "<= 50 us",
+            "yes" if over <= 50e-6 else "NO",
+        )
+    )
+    b = r["second_start"]["second"]["build"]
+    rows.append(("4. second start, compiled P2", f"{b:.2f} s", "< 1 s", "yes" if b < 1 else "NO"))
+    p = r["prepared"]
+    rows.append(
+        (
+            "5. prepared P1 solve / hand-written nlpsol",
+            f"{p['ratio']:.2f}x ({ms(p['prepared_median'])} / {ms(p['nlpsol_median'])}, "
+            f"iterations {p['iterations'][0]} / {p['iterations'][1]})",
+            "<= 1.1x",
+            "yes" if p["ratio"] <= 1.1 else "NO",
+        )
+    )
+    s = r["single_shooting"]
+    if s.get("build_time") is None:
+        rows.append(("6. single shooting N=200, 4 substeps", s["error"], "< 5 s, < 1 GB", "NO"))
+    else:
+        ok = s["build_time"] < 5 and s["peak_memory"] < 1 << 30
+        rows.append(
+            (
+                "6. single shooting N=200, 4 substeps",
+                f"{s['build_time']:.1f} s, {s['peak_memory'] / 2**30:.2f} GB",
+                "< 5 s, < 1 GB",
+                "yes" if ok else "NO",
+            )
+        )
+    il = r["ilqr"]
+    rows.append(
+        (
+            "7. iLQR P3 step median / p95",
+            f"{ms(il['median'])} / {ms(il['p95'])}",
+            "< 2 ms / < 10 ms",
+            "yes" if il["median"] < 2e-3 and il["p95"] < 10e-3 else "NO",
+        )
+    )
+    c = r["cold_step"]
+    rows.append(
+        (
+            "8. P3 first MPC step / cold solve iterations",
+            f"{c['mpc_first_step']} / {c['cold_solve']}",
+            "equal",
+            "yes" if c["mpc_first_step"] == c["cold_solve"] else "NO",
+        )
+    )
+    return rows
+
+
+def markdown(r: dict) -> str:
+    """The table as markdown, with the load it was measured under."""
+    lines = ["| target | measured | goal | met |", "|---|---|---|---|"]
+    lines += [f"| {' | '.join(row)} |" for row in table(r)]
+    ld = r["load"]
+    lines.append("")
+    lines.append(
+        f"Load average (1, 5, 15 min) {ld['before'][0]:.1f}, {ld['before'][1]:.1f}, "
+        f"{ld['before'][2]:.1f} before and {ld['after'][0]:.1f}, {ld['after'][1]:.1f}, "
+        f"{ld['after'][2]:.1f} after, on {ld['cpus']} CPUs; {r['repeat']} repeats."
+    )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m nmpc.benchmarks.targets", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--repeat", type=int, default=3, help="identical closed loops each")
+    parser.add_argument("--out", default=None, help="write the measurements (.json)")
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        raise SystemExit("--repeat must be at least 1")
+    result = run(args.repeat)
+    print(markdown(result))
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(result, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
