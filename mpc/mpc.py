@@ -23,10 +23,10 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.transcription import get_method, get_solver
 from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.guess import initial_guess
 from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
+from nmpc.transcription.solve import configure
 
 from .controller import Controller, StepInfo
 from .lqr import discrete_lqr, linearize
@@ -82,12 +82,7 @@ class MPC(Controller):
                 "dt, terminal_cost and terminal_set need a fixed horizon; the OCP has a free "
                 "final time"
             )
-        if options is not None and not isinstance(options, dict):
-            raise TypeError(f"options must be a dict of solver options, got {options!r}")
-        if N is not None:
-            method_options["N"] = N
-        self.method = get_method(method, **method_options)
-        spec = get_solver(solver, **(options or {}))
+        self.method, spec = configure(method, N, solver, options, method_options)
         limits = spec.limit_options(max_iter, max_time)
         if dt is not None:
             if not dt > 0:

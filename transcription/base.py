@@ -25,17 +25,25 @@ from .nlp import NLP, NLPBuilder, shift_matrix
 METHODS: dict[str, type[Transcription]] = {}
 
 
-def register(name: str) -> Callable[[type[Transcription]], type[Transcription]]:
-    """Class decorator: make a backend selectable as ``method=name``."""
+def registrar(table: dict[str, type], kind: str) -> Callable[[str], Callable[[type], type]]:
+    """A class decorator factory that enters classes into ``table`` under a name (and sets
+    their ``name``); a second class under a taken name is a ValueError."""
 
-    def deco(cls: type[Transcription]) -> type[Transcription]:
-        if name in METHODS and METHODS[name] is not cls:
-            raise ValueError(f"a transcription named {name!r} is already registered")
-        METHODS[name] = cls
-        cls.name = name
-        return cls
+    def register(name: str) -> Callable[[type], type]:
+        def deco(cls: type) -> type:
+            if name in table and table[name] is not cls:
+                raise ValueError(f"a {kind} named {name!r} is already registered")
+            table[name] = cls
+            cls.name = name
+            return cls
 
-    return deco
+        return deco
+
+    return register
+
+
+#: class decorator: make a backend selectable as ``method=name``
+register = registrar(METHODS, "transcription")
 
 
 def parse_spec(spec: str) -> tuple[str, dict]:

@@ -22,6 +22,18 @@ from .solution import Solution
 from .solvers import Solver, get_solver
 
 
+def configure(
+    method, N: int | None, solver, options: dict | None, method_options: dict
+) -> tuple[Transcription, Solver]:
+    """The transcription (``N`` and ``method_options`` applied) and the solver (its
+    ``options`` checked) that a solve or a controller asks for, before anything is built."""
+    if options is not None and not isinstance(options, dict):
+        raise TypeError(f"options must be a dict of solver options, got {options!r}")
+    if N is not None:
+        method_options = {**method_options, "N": N}
+    return get_method(method, **method_options), get_solver(solver, **(options or {}))
+
+
 class OCPSolver:
     """'ocp' transcribed by 'method' and solved by 'solver' (each a name, class,
     instance or spec), built once.
@@ -45,12 +57,7 @@ class OCPSolver:
     ) -> None:
         if not isinstance(ocp, OCP):
             raise TypeError(f"expected an OCP, got {type(ocp).__name__}")
-        if options is not None and not isinstance(options, dict):
-            raise TypeError(f"options must be a dict of solver options, got {options!r}")
-        if N is not None:
-            method_options["N"] = N
-        self.method = get_method(method, **method_options)
-        spec = get_solver(solver, **(options or {}))
+        self.method, spec = configure(method, N, solver, options, method_options)
         start = time.perf_counter()
         self.nlp = self.method.transcribe(ocp)
         self.solver = spec.prepare(self.nlp, compiled=bool(compiled), verbose=verbose)

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, ClassVar
 import casadi as ca
 import numpy as np
 
-from .base import parse_spec
+from .base import parse_spec, registrar
 
 if TYPE_CHECKING:
     from .layout import StageLayout
@@ -52,17 +52,8 @@ SOLVERS: dict[str, type[Solver]] = {}
 _OPTION_TYPES: dict[str, dict[str, str]] = {}
 
 
-def register_solver(name: str) -> Callable[[type[Solver]], type[Solver]]:
-    """Class decorator: make a solver plugin selectable as 'solver=name'."""
-
-    def deco(cls: type[Solver]) -> type[Solver]:
-        if name in SOLVERS and SOLVERS[name] is not cls:
-            raise ValueError(f"a solver named {name!r} is already registered")
-        SOLVERS[name] = cls
-        cls.name = name
-        return cls
-
-    return deco
+#: class decorator: make a solver plugin selectable as 'solver=name'
+register_solver = registrar(SOLVERS, "solver")
 
 
 def get_solver(solver: str | Solver | type[Solver] = "ipopt", **options) -> Solver:
