@@ -338,9 +338,32 @@ def table(r: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def step_rows(r: dict) -> list[str]:
+    """Per-step time, the part outside the solver call and the iterations of each loop."""
+    lines = [
+        "| MS N = 20, per step | P2 ms (iterations) | P2 outside the solver | P3 ms (iterations) "
+        "| P3 outside the solver |",
+        "|---|---|---|---|---|",
+    ]
+    for label, solver, side in (
+        ("nmpc default (Ipopt)", "ipopt", "nmpc"),
+        ("hand-written CasADi nlpsol + Ipopt", "ipopt", "baseline"),
+        ("nmpc fatrop, compiled=True", "fatrop", "nmpc"),
+        ("hand-written CasADi fatrop + JIT", "fatrop", "baseline"),
+    ):
+        cells = []
+        for name in LOOPS:
+            c = r[f"{solver}_{name}"][side]
+            step = f"{1e3 * c['step_median']:.2f} ({c['iterations_median']:g} it)"
+            cells += [step, f"{1e6 * c['overhead_median']:.0f} us"]
+        lines.append(f"| {label} | {' | '.join(cells)} |")
+    return lines
+
+
 def markdown(r: dict) -> str:
-    """The table as markdown, with the load it was measured under."""
-    lines = ["| target | measured | goal | met |", "|---|---|---|---|"]
+    """The tables as markdown, with the load they were measured under."""
+    lines = [*step_rows(r), ""]
+    lines += ["| target | measured | goal | met |", "|---|---|---|---|"]
     lines += [f"| {' | '.join(row)} |" for row in table(r)]
     ld = r["load"]
     lines.append("")

@@ -113,9 +113,9 @@ def make_controller(
     solver: str = "ipopt",
     compiled: bool = False,
 ) -> Controller:
-    """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, ``solver`` with its
-    ``options``, at most ``max_iter`` iterations per step, NLP functions ``compiled`` to C or
-    not), offset-free unless ``estimate`` is False."""
+    """The scenario's MPC ('method' spec, 'N' intervals of 'dt', 'solver' with its
+    'options', at most 'max_iter' iterations per step, NLP functions 'compiled' to C or
+    not), offset-free unless 'estimate' is False."""
     mpc = MPC(
         scn.ocp,
         method,
@@ -173,8 +173,8 @@ def run(
     """Build the controller, reset the plant to ``scn.x0`` and run the closed loop.
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
-    ``solver`` and its ``options`` solve each step (``compiled``: NLP functions in C),
-    ``verbose`` prints the solver's output.
+    'solver' and its 'options' solve each step ('compiled': NLP functions in C),
+    'verbose' prints the solver's output.
     """
     start = time.perf_counter()
     ctrl = make_controller(

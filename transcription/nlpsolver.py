@@ -73,6 +73,7 @@ class NLPSolver:
         self._eager = {n: not o.get("error_on_fail", False) for n, o in options.items()}
         self._bind()
         self._pending: SolveResult | None = None
+        self._totals: dict[int, dict] = {}
         self.compiled = self.library is not None
         self.build_time = time.perf_counter() - start
 
@@ -164,17 +165,20 @@ class NLPSolver:
             raised = err
         elapsed = time.perf_counter() - start
         if raised is None and not self._eager[variant]:
-            res = SolveResult(True, elapsed, partial(self._fields, call))
+            res = SolveResult(True, elapsed, partial(self._fields, call, None, elapsed))
             self._pending = res
             return res
-        fields = self._fields(call, raised)
+        fields = self._fields(call, raised, elapsed)
         return SolveResult(fields["outcome"] in ("success", "acceptable"), elapsed, **fields)
 
-    def _fields(self, call: BufferedFunction, raised: Exception | None = None) -> dict:
-        """The deferred fields of a result, read from the buffers and the statistics."""
+    def _fields(self, call: BufferedFunction, raised: Exception | None, elapsed: float) -> dict:
+        """The deferred fields of a result, read from the buffers and the statistics (whose
+        call counts and times a buffer accumulates: this solve's are the differences;
+        t_wall_total is the solver call's wall time)."""
         b = self.buffers
         try:
-            stats = call.stats()
+            stats = self._per_solve(call, call.stats())
+            stats["t_wall_total"] = elapsed
             outcome, status = self.solver.outcome(stats)
             failed_status = raised is None or "error_on_fail" in str(raised)
         except RuntimeError as err:  # the solver raised before it recorded anything
@@ -200,6 +204,12 @@ class NLPSolver:
             "iterations": int(stats.get("iter_count", 0)),
             "stats": stats,
         }
+
+    def _per_solve(self, call: BufferedFunction, raw: dict) -> dict:
+        counters = ("n_call_", "t_wall_", "t_proc_")
+        before = self._totals.get(id(call), {})
+        self._totals[id(call)] = {k: v for k, v in raw.items() if k.startswith(counters)}
+        return {k: v - before.get(k, 0) if k.startswith(counters) else v for k, v in raw.items()}
 
     def shift_function(self, S_w: sp.spmatrix, S_g: sp.spmatrix, x0_index, x0_from_p):
         """A BufferedFunction that writes the warm start of the next solve from the last
