@@ -50,7 +50,11 @@ class ILQRResult:
 
 
 class ILQR(Controller):
-    """iLQR planner and receding-horizon controller for an OCP with fixed horizon N dt."""
+    """iLQR planner and receding-horizon controller for an OCP with fixed horizon N dt.
+
+    The passes run as SX Functions on NumPy buffers; 'compiled' compiles them to C (cached
+    on disk like the NLP functions, see transcription.codegen), about 3x faster per iteration.
+    """
 
     shifts_by_interval = True
 
