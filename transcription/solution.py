@@ -6,10 +6,34 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from .nlp import NLP
 from .solvers import SolveResult
+
+
+def solution_function(nlp: NLP) -> ca.Function:
+    """(x, p, g, lbx, ubx, lbg, ubg) -> the node and dense trajectories of a solution x and
+    its largest bound or constraint violation max(lbg - g, g - ubg, lbx - x, x - ubx, 0)
+    (g and its bounds in any one row order): everything a Solution computes, in one call."""
+    w, P = ca.MX.sym("x", nlp.nw), ca.MX.sym("p", nlp.p.shape[0])
+    g, lbg, ubg = (ca.MX.sym(n, nlp.ng) for n in ("g", "lbg", "ubg"))
+    lbx, ubx = ca.MX.sym("lbx", nlp.nw), ca.MX.sym("ubx", nlp.nw)
+    t, x, u = nlp.trajectory(w, P)
+    tf, xf, uf = nlp.fine(w, P)
+    viol = ca.mmax(ca.vertcat(0, lbg - g, g - ubg, lbx - w, w - ubx))
+    fn = ca.Function(
+        "solution",
+        [w, P, g, lbx, ubx, lbg, ubg],
+        [ca.densify(v) for v in (t, x, u, tf, xf, uf, viol)],
+        ["x", "p", "g", "lbx", "ubx", "lbg", "ubg"],
+        ["t", "x_nodes", "u", "t_fine", "x_fine", "u_fine", "violation"],
+    )
+    try:
+        return fn.expand()
+    except RuntimeError:  # a function that has no SX form
+        return fn
 
 
 def constraint_violation(nlp: NLP, w: np.ndarray, g: np.ndarray) -> float:
@@ -59,10 +83,24 @@ class Solution:
 
     @classmethod
     def from_result(
-        cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float, solver: str = "ipopt"
+        cls,
+        nlp: NLP,
+        res: SolveResult,
+        p: np.ndarray,
+        build_time: float,
+        solver: str = "ipopt",
+        evaluated: dict | None = None,
     ) -> Solution:
+        """The Solution of a solve; 'evaluated' holds the trajectories and the violation
+        already computed ('solution_function' on the solver's buffers), else they are."""
         pr = nlp.prob
-        if np.all(np.isfinite(res.w)):
+        viol = None
+        if evaluated is not None and np.all(np.isfinite(res.w)):
+            t, x, u, tf, xf, uf = (
+                evaluated[k].T.copy() for k in ("t", "x_nodes", "u", "t_fine", "x_fine", "u_fine")
+            )
+            viol = float(evaluated["violation"][0])
+        elif np.all(np.isfinite(res.w)):
             t, x, u = (np.array(v) for v in nlp.trajectory(res.w, p))
             tf, xf, uf = (np.array(v) for v in nlp.fine(res.w, p))
         else:
@@ -88,7 +126,7 @@ class Solution:
             iterations=res.iterations,
             solve_time=res.solve_time,
             build_time=build_time,
-            constraint_violation=constraint_violation(nlp, res.w, res.g),
+            constraint_violation=constraint_violation(nlp, res.w, res.g) if viol is None else viol,
             T=T,
             state_names=pr.state_names,
             control_names=pr.control_names,

@@ -16,9 +16,10 @@ import numpy as np
 from nmpc.ocp.problem import OCP
 
 from .base import Transcription, get_method
+from .buffered import BufferedFunction
 from .guess import initial_guess
 from .nlp import nlp_parameters
-from .solution import Solution
+from .solution import Solution, solution_function
 from .solvers import Solver, get_solver
 
 
@@ -61,6 +62,7 @@ class OCPSolver:
         start = time.perf_counter()
         self.nlp = self.method.transcribe(ocp)
         self.solver = spec.prepare(self.nlp, compiled=bool(compiled), verbose=verbose)
+        self._evaluate = BufferedFunction(solution_function(self.nlp), self.solver.buffers)
         self.build_time = time.perf_counter() - start
 
     def parameters(self, x0=None, params: dict | None = None, t0: float | None = None):
@@ -80,7 +82,10 @@ class OCPSolver:
         p = self.parameters(x0, params, t0)
         x0_num = None if x0 is None else np.asarray(x0, float).ravel()
         res = self.solver.solve(p, initial_guess(self.nlp, x0_num, guess))
-        return Solution.from_result(self.nlp, res, p, self.build_time, repr(self.solver.solver))
+        self._evaluate.run()  # trajectories and violation from the solver's buffers
+        return Solution.from_result(
+            self.nlp, res, p, self.build_time, repr(self.solver.solver), self._evaluate.outputs
+        )
 
     def to_function(self, name: str = "solve") -> ca.Function:
         """The parametric solve as one CasADi Function.
