@@ -87,7 +87,8 @@ def _summary(runs: list[dict]) -> dict:
 
 
 def compare_loops(name: str, solver: str, repeat: int) -> dict:
-    """nmpc (Ipopt interpreted, or fatrop compiled) against its hand-written baseline."""
+    """nmpc (Ipopt interpreted, or fatrop compiled) against its hand-written baseline, and
+    (for Ipopt) nmpc with compiled functions too."""
     from nmpc.mpc import MPC
     from nmpc.ocp.library import get_problem
 
@@ -96,15 +97,19 @@ def compare_loops(name: str, solver: str, repeat: int) -> dict:
     start = time.perf_counter()
     ctrl = MPC(ocp, "multiple_shooting", N=N, dt=dt, solver=solver, compiled=solver != "ipopt")
     build = time.perf_counter() - start
+    extra = MPC(ocp, "multiple_shooting", N=N, dt=dt, compiled=True) if solver == "ipopt" else None
     base = baseline.BaselineMPC(baseline.tracking_problem(name), N, dt, solver=solver)
-    ours, theirs = [], []
+    ours, theirs, compiled = [], [], []
     for _ in range(repeat):
         ours.append(_nmpc_loop(ctrl, ocp, name))
         theirs.append(_baseline_loop(base, name))
+        if extra is not None:
+            compiled.append(_nmpc_loop(extra, ocp, name))
     a, b = _summary(ours), _summary(theirs)
     return {
         "nmpc": {**a, "build_time": build},
         "baseline": {**b, "build_time": base.build_time},
+        **({"nmpc_compiled": _summary(compiled)} if compiled else {}),
         "ratio": a["step_median"] / b["step_median"],
         "cost_gap": abs(a["cost"] - b["cost"]) / abs(b["cost"]),
     }
@@ -351,6 +356,7 @@ def step_rows(r: dict) -> list[str]:
     ]
     for label, solver, side in (
         ("nmpc default (Ipopt)", "ipopt", "nmpc"),
+        ("nmpc Ipopt, compiled=True", "ipopt", "nmpc_compiled"),
         ("hand-written CasADi nlpsol + Ipopt", "ipopt", "baseline"),
         ("nmpc fatrop, compiled=True", "fatrop", "nmpc"),
         ("hand-written CasADi fatrop + JIT", "fatrop", "baseline"),

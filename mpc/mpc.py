@@ -157,6 +157,7 @@ class MPC(Controller):
             nlp.shift_w, nlp.shift_g, self._x0_slot, (self._x0_slot, x0_in_p, self._x0_scale)
         )
         self._first_control = _first_control(nlp, self.prob, b)
+        self._u0 = self._first_control.outputs["u0"]
         self._ref_times = self.T * nlp.reference_taus
         self._x_shape = (self.nx,)
         self._signals = self.prob.signals
@@ -195,7 +196,7 @@ class MPC(Controller):
         x = self._measured(x)
         p = self.parameters(x, float(t), params)
         b = self._b
-        if self.warm_start and self._accepted is not None:
+        if self._accepted is not None and self.warm_start:
             self._shift.run()  # the last solution shifted, x0 written: in the solver's buffers
             variant = "warm"
         else:
@@ -210,7 +211,7 @@ class MPC(Controller):
             # the solution stays in the solver's buffers; res copies it before the next solve
             self._accepted, self._warm, self._since_plan = res, None, 0
             self._first_control.run()
-            u = self._first_control.outputs["u0"].copy()
+            u = self._u0.copy()
         else:
             info.fallback = True
             u = self._fallback(res, p)
