@@ -31,6 +31,7 @@ from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.codegen import compiled_function
 from nmpc.transcription.integrators import as_integrator
 from nmpc.transcription.nlp import check_state
+from nmpc.transcription.solvers import check_flag
 
 from .controller import Controller, StepInfo
 
@@ -72,6 +73,7 @@ class ILQR(Controller):
         compiled: bool = False,
     ) -> None:
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
+        compiled = check_flag(compiled, "compiled")
         if prob.free_final_time:
             raise ValueError("iLQR needs a fixed horizon")
         if prob.h.numel_out(0) or prob.e.numel_out(0):

@@ -27,6 +27,7 @@ from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.guess import initial_guess
 from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
 from nmpc.transcription.solve import configure
+from nmpc.transcription.solvers import check_flag
 
 from .controller import Controller, StepInfo
 from .lqr import discrete_lqr, linearize
@@ -84,6 +85,7 @@ class MPC(Controller):
             )
         self.method, spec = configure(method, N, solver, options, method_options)
         limits = spec.limit_options(max_iter, max_time)
+        compiled = check_flag(compiled, "compiled")
         if dt is not None:
             if not dt > 0:
                 raise ValueError(f"dt must be positive, got {dt}")

@@ -199,3 +199,31 @@ def test_a_prepared_solver_repeats_the_one_call_solve_and_exports_a_function():
 def test_solver_classes_follow_the_interface():
     for cls in SOLVERS.values():
         assert issubclass(cls, Solver) and cls.plugin and cls.__doc__
+
+
+@pytest.mark.parametrize(
+    "kwargs,error,word",
+    [
+        ({"compiled": "yes"}, TypeError, "compiled"),
+        ({"max_iter": -1}, ValueError, "max_iter"),
+        ({"max_iter": 2.5}, TypeError, "max_iter"),
+        ({"max_iter": True}, TypeError, "max_iter"),
+        ({"max_time": -1.0}, ValueError, "max_time"),
+        ({"max_time": "1"}, TypeError, "max_time"),
+        ({"solver": 3}, TypeError, "solver"),
+        ({"options": "max_iter=3"}, TypeError, "options"),
+    ],
+)
+def test_bad_solver_arguments_to_the_controller_are_named(kwargs, error, word):
+    with pytest.raises(error, match=word):
+        MPC(get_problem("car_circle"), "multiple_shooting", N=5, dt=0.05, **kwargs)
+
+
+def test_bad_compiled_flags_are_named():
+    ocp = get_problem("cartpole_swingup")
+    with pytest.raises(TypeError, match="compiled must be True or False"):
+        prepare(ocp, "multiple_shooting", N=5, compiled=1)
+    from nmpc.mpc.ilqr import ILQR
+
+    with pytest.raises(TypeError, match="compiled must be True or False"):
+        ILQR(get_problem("car_circle"), compiled=None)

@@ -9,7 +9,7 @@ import tempfile
 
 import casadi as ca
 
-from .solvers import Solver, register_solver, unified_outcome
+from .solvers import Solver, check_limits, register_solver, unified_outcome
 
 #: Ipopt's return statuses by outcome (the rest come from CasADi's unified status)
 _OUTCOMES = {
@@ -89,6 +89,7 @@ class Ipopt(Solver):
         }
 
     def limit_options(self, max_iter: int | None, max_time: float | None) -> dict:
+        check_limits(max_iter, max_time)
         opts = {} if max_iter is None else {"max_iter": int(max_iter)}
         return opts if max_time is None else {**opts, "max_wall_time": float(max_time)}
 

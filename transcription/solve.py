@@ -20,7 +20,7 @@ from .buffered import BufferedFunction
 from .guess import initial_guess
 from .nlp import nlp_parameters
 from .solution import Solution, solution_function
-from .solvers import Solver, get_solver
+from .solvers import Solver, check_flag, get_solver
 
 
 def configure(
@@ -61,7 +61,8 @@ class OCPSolver:
         self.method, spec = configure(method, N, solver, options, method_options)
         start = time.perf_counter()
         self.nlp = self.method.transcribe(ocp)
-        self.solver = spec.prepare(self.nlp, compiled=bool(compiled), verbose=verbose)
+        compiled = check_flag(compiled, "compiled")
+        self.solver = spec.prepare(self.nlp, compiled=compiled, verbose=verbose)
         self._evaluate = BufferedFunction(solution_function(self.nlp), self.solver.buffers)
         self.build_time = time.perf_counter() - start
 

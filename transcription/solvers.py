@@ -195,6 +195,28 @@ def check_option(name: str, value, types: dict[str, str], owner: str) -> None:
         )
 
 
+def check_flag(value, name: str) -> bool:
+    """A boolean argument, or a TypeError naming it."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_limits(max_iter, max_time) -> None:
+    """max_iter a non-negative integer and max_time a positive number (or None), else a
+    TypeError or ValueError naming the argument."""
+    if max_iter is not None:
+        if not _is_int(max_iter):
+            raise TypeError(f"max_iter must be an integer, got {max_iter!r}")
+        if max_iter < 0:
+            raise ValueError(f"max_iter must be at least 0, got {max_iter}")
+    if max_time is not None:
+        if isinstance(max_time, (bool, np.bool_)) or not isinstance(max_time, (int, float)):
+            raise TypeError(f"max_time must be a number of seconds, got {max_time!r}")
+        if not max_time > 0 or max_time != max_time:
+            raise ValueError(f"max_time must be positive, got {max_time}")
+
+
 # -- the plugin interface --------------------------------------------------------------------
 class Solver(ABC):
     """An NLP solver plugin with its options.
@@ -307,6 +329,7 @@ class Solver(ABC):
 
     def limit_options(self, max_iter: int | None, max_time: float | None) -> dict:
         """Options that cap one solve at 'max_iter' iterations and 'max_time' seconds."""
+        check_limits(max_iter, max_time)
         if max_time is not None:
             raise ValueError(f"the {self.name} solver has no wall-time limit (max_time)")
         return {} if max_iter is None else {"max_iter": int(max_iter)}
