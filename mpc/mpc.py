@@ -208,7 +208,7 @@ class MPC(Controller):
             b["lam_x0"][:] = b["lam_g0"][:] = 0.0
             variant = "cold"
         res = self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant)
-        info = StepInfo(res.success, solve_time=res.solve_time, result=res)
+        info = StepInfo(res.success, False, "", "", 0, res.solve_time, math.nan, None, None, res)
         if res.success:
             # the solution stays in the solver's buffers; res copies it before the next solve
             self._accepted, self._warm, self._since_plan = res, None, 0
