@@ -18,7 +18,7 @@ reproduces the undelayed one shifted by tau.
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 import time
 
 import numpy as np
@@ -146,9 +146,8 @@ class DelayCompensation(Controller):
         keep = max(0, int(np.searchsorted([s for s, _ in self._buffer], t + 1e-12)) - 1)
         self._buffer = self._buffer[keep:]
         inner = self.controller.last
-        self.last = dataclasses.replace(
-            inner, extra={**inner.extra, "predicted_state": xp, "delay": tau}
-        )
+        self.last = copy.copy(inner)
+        self.last.extra = {**inner.extra, "predicted_state": xp, "delay": tau}
         return u
 
     def acting(self, u: np.ndarray, t: float, dt: float) -> np.ndarray:

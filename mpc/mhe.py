@@ -31,20 +31,33 @@ import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
 from nmpc.transcription import get_method
-from nmpc.transcription.ipopt import IpoptSolver
 from nmpc.transcription.nlp import nlp_parameters
+from nmpc.transcription.solvers import get_solver
 
 from .ekf import EKF
 from .estimation import Estimator, register
-from .mpc import WARM_START_OPTIONS
 
 #: solver options of the window NLP (on top of the warm-start options)
 MHE_OPTIONS = {"tol": 1e-10, "max_iter": 100}
 
 
-def window_solver(nlp, options: dict):
+class _WindowSolver:
+    """Ipopt on the window NLP, warm-started; each solve writes the variable bounds (the
+    known commands are fixed through them) into the solver's buffers."""
+
+    def __init__(self, nlp, options: dict) -> None:
+        warm = get_solver("ipopt").warm_start_options()
+        self.solver = get_solver("ipopt", **{**warm, **MHE_OPTIONS, **options}).prepare(nlp)
+
+    def solve(self, p, w0, lam_x, lam_g, lbw, ubw):
+        b = self.solver.buffers
+        b["lbx"][:], b["ubx"][:] = lbw, ubw
+        return self.solver.solve(p, w0, lam_x, lam_g)
+
+
+def window_solver(nlp, options: dict) -> _WindowSolver:
     """The NLP solver of the window (the one place that names it)."""
-    return IpoptSolver(nlp, {**WARM_START_OPTIONS, **MHE_OPTIONS, **options})
+    return _WindowSolver(nlp, options)
 
 
 @register("mhe")

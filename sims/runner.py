@@ -46,15 +46,19 @@ def make_controller(
     options: dict | None = None,
     verbose: bool = False,
     delay: int | None = None,
+    solver: str = "ipopt",
+    compiled: bool = False,
 ) -> Controller:
-    """The scenario's MPC (``method`` spec, ``N`` intervals of ``dt``, Ipopt ``options``, at
-    most 'max_iter' iterations per step), compensating 'delay' control periods of
-    actuation delay (default: the plant's)."""
+    """The scenario's MPC ('method' spec, 'N' intervals of 'dt', 'solver' with its
+    'options', at most 'max_iter' iterations per step, NLP functions 'compiled' to C or
+    not), compensating 'delay' control periods of actuation delay (default: the plant's)."""
     mpc = MPC(
         scn.ocp,
         method,
         N=N or scn.N,
         dt=dt or scn.dt,
+        solver=solver,
+        compiled=compiled,
         options=options,
         max_iter=max_iter,
         verbose=verbose,
@@ -147,6 +151,8 @@ def run(
     callback: Callable[[int, Scenario, Controller], None] | None = None,
     options: dict | None = None,
     verbose: bool = False,
+    solver: str = "ipopt",
+    compiled: bool = False,
 ) -> Run:
     """Build the controller and the estimator ('estimator' a name or spec, None for the
     plain loop on the measured state), reset the plant and the estimator to 'scn.x0' and run
@@ -154,11 +160,14 @@ def run(
     says what happened, for example 'crashed at t = 0.90 s: altitude 0.01 m').
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
-    ``options`` are solver options of the controller, ``verbose`` prints the solver's output.
+    'solver' and its 'options' solve each step ('compiled': NLP functions in C),
+    'verbose' prints the solver's output.
     """
     dt = dt or scn.dt
     start = time.perf_counter()
-    ctrl = make_controller(scn, method, N, dt, options=options, verbose=verbose)
+    ctrl = make_controller(
+        scn, method, N, dt, options=options, verbose=verbose, solver=solver, compiled=compiled
+    )
     est = None if estimator is None else make_estimator(scn, estimator, measure, dt)
     if est is None and measure is not None:
         raise ValueError("measuring only some quantities needs an estimator (ekf or mhe)")

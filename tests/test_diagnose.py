@@ -59,12 +59,12 @@ def test_the_rocket_drag_overflow_names_the_dynamics_entry_and_the_node():
     assert not sol.success
     assert "Invalid_Number" in sol.status
     k = first_blow_up()
-    print("\n" + sol.message)
-    assert sol.message.startswith("at the start point, the state becomes inf")
-    assert "dynamics entry 1 (v')" in sol.message  # the drag acts on v
-    assert f"node {k} (t = {k * T / N:.6g})" in sol.message
-    assert "u = [0.]" in sol.message  # the zero-thrust guess
-    x = [float(v) for v in re.search(r"x = \[([^\]]*)\]", sol.message).group(1).split(",")]
+    print("\n" + sol.diagnosis)
+    assert sol.diagnosis.startswith("at the start point, the state becomes inf")
+    assert "dynamics entry 1 (v')" in sol.diagnosis  # the drag acts on v
+    assert f"node {k} (t = {k * T / N:.6g})" in sol.diagnosis
+    assert "u = [0.]" in sol.diagnosis  # the zero-thrust guess
+    x = [float(v) for v in re.search(r"x = \[([^\]]*)\]", sol.diagnosis).group(1).split(",")]
     assert x[0] < 1.0 and x[1] < 0.0 and x[2] == 1.0  # falling, full mass
     assert "diagnosis" in sol.summary()
 
@@ -97,7 +97,7 @@ def test_a_nan_in_a_path_constraint_and_in_the_cost_is_named():
 
 def test_a_finite_start_gets_no_diagnosis():
     sol = solve(rocket(), "multiple_shooting", N=N)
-    assert sol.message == "" or "last iterate" in sol.message
+    assert sol.diagnosis == "" or "last iterate" in sol.diagnosis
     nlp = sol.nlp
     assert diagnose(nlp, initial_guess(nlp), sol.p) is None
 

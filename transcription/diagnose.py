@@ -69,19 +69,19 @@ def diagnose(nlp: NLP, w: np.ndarray, p: np.ndarray) -> str | None:
 
 
 def explain(sol, w0: np.ndarray) -> None:
-    """Set ``sol.message`` to the diagnosis where it applies: a start point w0 at which the
+    """Set ``sol.diagnosis`` to the diagnosis where it applies: a start point w0 at which the
     NLP is not finite, or a solve that ended on invalid numbers or an evaluation error."""
     nlp, p = sol.nlp, sol.p
     w0 = np.clip(w0, nlp.lbw, nlp.ubw)
     start = diagnose_start(nlp, w0, p)
     if start:
-        sol.message = f"at the start point, {start}"
+        sol.diagnosis = f"at the start point, {start}"
         return
-    failed = "Invalid_Number" in sol.status or sol.status.startswith("Error")
+    failed = sol.outcome in ("invalid_number", "error")
     if failed:
         w = sol.result.w if np.all(np.isfinite(sol.result.w)) else w0
         msg = diagnose(nlp, w, p)
-        sol.message = (
+        sol.diagnosis = (
             f"at the last iterate, {msg}"
             if msg
             else "the functions and their first derivatives are finite at the last iterate: "

@@ -1,4 +1,4 @@
-"""The ``Solution`` of a transcribed OCP: trajectories, solver statistics and a plot."""
+"""The 'Solution' of a transcribed OCP: trajectories, solver statistics and a plot."""
 
 from __future__ import annotations
 
@@ -6,12 +6,45 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from nmpc.ocp.labels import component_groups, group_label, split_unit
 
-from .ipopt import SolveResult, constraint_violation
 from .nlp import NLP
+from .solvers import SolveResult
+
+
+def solution_function(nlp: NLP) -> ca.Function:
+    """(x, p, g, lbx, ubx, lbg, ubg) -> the node and dense trajectories of a solution x and
+    its largest bound or constraint violation max(lbg - g, g - ubg, lbx - x, x - ubx, 0)
+    (g and its bounds in any one row order): everything a Solution computes, in one call."""
+    w, P = ca.MX.sym("x", nlp.nw), ca.MX.sym("p", nlp.p.shape[0])
+    g, lbg, ubg = (ca.MX.sym(n, nlp.ng) for n in ("g", "lbg", "ubg"))
+    lbx, ubx = ca.MX.sym("lbx", nlp.nw), ca.MX.sym("ubx", nlp.nw)
+    t, x, u = nlp.trajectory(w, P)
+    tf, xf, uf = nlp.fine(w, P)
+    viol = ca.mmax(ca.vertcat(0, lbg - g, g - ubg, lbx - w, w - ubx))
+    fn = ca.Function(
+        "solution",
+        [w, P, g, lbx, ubx, lbg, ubg],
+        [ca.densify(v) for v in (t, x, u, tf, xf, uf, viol)],
+        ["x", "p", "g", "lbx", "ubx", "lbg", "ubg"],
+        ["t", "x_nodes", "u", "t_fine", "x_fine", "u_fine", "violation"],
+    )
+    try:
+        return fn.expand()
+    except RuntimeError:  # a function that has no SX form
+        return fn
+
+
+def constraint_violation(nlp: NLP, w: np.ndarray, g: np.ndarray) -> float:
+    """max(lbg - g, g - ubg, lbw - w, w - ubw, 0): the largest bound or constraint violation."""
+    if not np.all(np.isfinite(w)):
+        return float("inf")
+    parts = [np.zeros(1), nlp.lbg - g, g - nlp.ubg, nlp.lbw - w, w - nlp.ubw]
+    return float(np.max(np.concatenate([np.nan_to_num(p, nan=0.0, neginf=0.0) for p in parts])))
+
 
 #: resolution (dots per inch) of the files 'Solution.plot' writes
 DPI = 110
@@ -19,16 +52,18 @@ DPI = 110
 
 @dataclass
 class Solution:
-    """An OCP solution. Arrays are (time, dimension): ``x[k]`` is the state at ``t[k]``.
+    """An OCP solution. Arrays are (time, dimension): 'x[k]' is the state at 't[k]'.
 
-    ``t, x`` are the N+1 nodes, ``u`` the N controls at the interval starts; ``t_fine,
-    x_fine, u_fine`` the backend's dense trajectory (RK substeps, collocation points).
-    ``control(t)`` evaluates the control exactly (held, or the backend's polynomial) and
-    ``state(t)`` interpolates the dense states linearly. ``constraint_violation`` is
-    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. ``objective`` is in the
-    user's sense (the maximised value after 'ocp.maximize'). ``message`` explains a failure
-    where it can (the first NaN or inf, see nmpc.transcription.diagnose); ``refinement``
-    lists the passes of an automatic mesh refinement (see nmpc.transcription.refine).
+    't, x' are the N+1 nodes, 'u' the N controls at the interval starts; 't_fine,
+    x_fine, u_fine' the backend's dense trajectory (RK substeps, collocation points).
+    'control(t)' evaluates the control exactly (held, or the backend's polynomial) and
+    'state(t)' interpolates the dense states linearly. 'constraint_violation' is
+    max(lbg - g, g - ubg, bound violations, 0) in the NLP's scaling. 'objective' is in the
+    user's sense (the maximised value after 'ocp.maximize'). 'status' is the solver's own
+    status, 'outcome' the same for every solver (solvers.OUTCOMES) and 'message' the
+    solver's whole message; 'diagnosis' explains a failure where it can (the first NaN or
+    inf, see nmpc.transcription.diagnose); 'refinement' lists the passes of an automatic
+    mesh refinement (see nmpc.transcription.refine).
     """
 
     method: str
@@ -41,6 +76,9 @@ class Solution:
     objective: float
     success: bool
     status: str
+    outcome: str
+    message: str
+    solver: str
     iterations: int
     solve_time: float
     build_time: float
@@ -51,13 +89,29 @@ class Solution:
     nlp: NLP = field(repr=False)
     result: SolveResult = field(repr=False)
     p: np.ndarray = field(repr=False)
-    message: str = ""
+    diagnosis: str = ""
     refinement: list = field(default_factory=list, repr=False)
 
     @classmethod
-    def from_result(cls, nlp: NLP, res: SolveResult, p: np.ndarray, build_time: float) -> Solution:
+    def from_result(
+        cls,
+        nlp: NLP,
+        res: SolveResult,
+        p: np.ndarray,
+        build_time: float,
+        solver: str = "ipopt",
+        evaluated: dict | None = None,
+    ) -> Solution:
+        """The Solution of a solve; 'evaluated' holds the trajectories and the violation
+        already computed ('solution_function' on the solver's buffers), else they are."""
         pr = nlp.prob
-        if np.all(np.isfinite(res.w)):
+        viol = None
+        if evaluated is not None and np.all(np.isfinite(res.w)):
+            t, x, u, tf, xf, uf = (
+                evaluated[k].T.copy() for k in ("t", "x_nodes", "u", "t_fine", "x_fine", "u_fine")
+            )
+            viol = float(evaluated["violation"][0])
+        elif np.all(np.isfinite(res.w)):
             t, x, u = (np.array(v) for v in nlp.trajectory(res.w, p))
             tf, xf, uf = (np.array(v) for v in nlp.fine(res.w, p))
         else:
@@ -77,10 +131,13 @@ class Solution:
             objective=pr.objective_sign * res.f,
             success=res.success,
             status=res.status,
+            outcome=res.outcome,
+            message=res.message,
+            solver=solver,
             iterations=res.iterations,
             solve_time=res.solve_time,
             build_time=build_time,
-            constraint_violation=constraint_violation(nlp, res.w, res.g),
+            constraint_violation=constraint_violation(nlp, res.w, res.g) if viol is None else viol,
             T=T,
             state_names=pr.state_names,
             control_names=pr.control_names,
@@ -133,7 +190,11 @@ class Solution:
         plural = "" if self.iterations == 1 else "s"
         nlp = self.nlp
         return [
-            ("status", f"{self.status} ({flag}), {self.iterations} iteration{plural}"),
+            ("solver", self.solver),
+            (
+                "status",
+                f"{self.status} ({self.outcome}, {flag}), {self.iterations} iteration{plural}",
+            ),
             ("objective", f"{self.objective:.6g}"),
             ("horizon", f"T = {self.T:.4g} s, N = {len(self.t) - 1} intervals"),
             (
@@ -169,16 +230,21 @@ class Solution:
                     f"intervals, max error estimate {r.max_error:.2e}",
                 )
             )
-        if self.message:
-            rows.append(("diagnosis", self.message))
+        if self.diagnosis:
+            rows.append(("diagnosis", self.diagnosis))
+        if not self.success and self.message:
+            rows.append(("message", self.message))
         return _aligned(rows)
 
     def save(self, path: str | Path) -> None:
-        """Write the trajectories and the summary: ``.npz`` (arrays) or ``.json``."""
+        """Write the trajectories and the summary: '.npz' (arrays) or '.json'."""
         path = Path(path)
         data = {
             "method": self.method,
+            "solver": self.solver,
             "status": self.status,
+            "outcome": self.outcome,
+            "message": self.message,
             "success": self.success,
             "objective": self.objective,
             "iterations": self.iterations,
