@@ -194,12 +194,14 @@ def shift_matrix(slots: list[Slot], n: int, dtau: float) -> sp.csr_matrix:
     Slots of one kind and size are treated as samples of one trajectory in tau; the value at
     tau + dtau is linearly interpolated between them and held beyond the last one. On a
     uniform grid this is the shift by one interval exactly. A kind with a single sample (a
-    free final time) maps to itself.
+    free final time) maps to itself. The initial condition x_0 - x0 = 0 is the tau = 0 sample
+    of the continuity constraints x_k - x(t_k^-) = 0: both multipliers are the co-state of
+    the node state, so the next initial condition takes the continuity multiplier at dtau.
     """
     rows, cols, vals = [], [], []
     groups: dict[tuple[str, int], list[Slot]] = {}
     for s in slots:
-        groups.setdefault((s.kind, s.index.size), []).append(s)
+        groups.setdefault(({"x0": "gap"}.get(s.kind, s.kind), s.index.size), []).append(s)
     for group in groups.values():
         group = sorted(group, key=lambda s: s.tau)
         taus = np.array([s.tau for s in group])
