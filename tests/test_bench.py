@@ -245,3 +245,33 @@ def test_best_cells_and_pareto_front(quick):
         pairs = zip(front, front[1:], strict=False)
         assert all(report.accuracy(a) > report.accuracy(b) for a, b in pairs)
     json.dumps(doc, allow_nan=False)
+
+
+def test_accuracy_column_by_hand():
+    """The accuracy error is the larger of the final-state error and the path violation;
+    the re-simulation's final-state error is the largest component, worked out by hand."""
+    import numpy as np
+
+    from nmpc.ocp import OCP
+    from nmpc.transcription import resimulate, solve
+
+    cell = {"metrics": {"final_error": 3e-3, "path_violation": 4e-3}}
+    assert report.accuracy(cell) == 4e-3
+    cell["metrics"]["path_violation"] = None
+    assert report.accuracy(cell) == 3e-3
+    assert report.accuracy({"metrics": {"final_error": None}}) is None
+    # x' = (x1, 2 x2) from (1, 1) over T = 1 by one Euler step: x_N = (2, 3); the exact flow
+    # ends at (e, e^2): component errors e - 2 = 0.718 and e^2 - 3 = 4.389, the largest counts
+    ocp = OCP("euler")
+    x = ocp.state("x", 2)
+    u = ocp.control("u")
+    ocp.dynamics([x[0], 2 * x[1] + 0 * u])
+    ocp.running_cost(u**2)
+    ocp.initial_state([1.0, 1.0])
+    ocp.horizon(1.0)
+    sol = solve(ocp, "single_shooting", N=1, integrator="euler")
+    np.testing.assert_allclose(sol.x[-1], [2.0, 3.0], rtol=0, atol=1e-15)  # measured 0
+    res = resimulate(sol)
+    # DOP853 at rtol 1e-10: measured 5.7e-11 relative; 10x
+    assert res.final_error == pytest.approx(np.e**2 - 3.0, rel=6e-10)
+    assert res.path_violation == 0.0

@@ -1,6 +1,7 @@
 """The closed loop with other controllers, and the Trace on disk."""
 
 import numpy as np
+import pytest
 
 from nmpc.mpc import MPC, Feedback, ModelPlant, Trace, closed_loop
 from nmpc.ocp.hjb import solve_ocp
@@ -36,3 +37,56 @@ def test_trace_round_trips_through_npz_and_csv(tmp_path):
     rows = (tmp_path / "t.csv").read_text().splitlines()
     assert len(rows) == 1 + len(tr.t) and rows[0].startswith("t,px [m]")
     np.testing.assert_allclose(float(rows[1].split(",")[1]), tr.x[0, 0])
+
+
+def tiny_trace() -> Trace:
+    """Three samples of a 3-state run against a reference, errors worked out by hand:
+    e_0 = (0, 0, 0), e_1 = (3, 4, 12), e_2 = (1, -1, 0)."""
+    ref = np.array([[1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [2.0, 2.0, 2.0]])
+    x = ref + np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 12.0], [1.0, -1.0, 0.0]])
+    return Trace(t=np.array([0.0, 0.1, 0.2]), x=x, u=np.zeros((2, 1)), ref=ref)
+
+
+def test_tracking_rmse_by_hand():
+    tr = tiny_trace()
+    # ||e_i||^2 = 0, 169, 2: sqrt(171 / 3) = sqrt(57)
+    assert tr.tracking_rmse() == pytest.approx(np.sqrt(57.0), rel=1e-15)
+    # the first two components: 0, 25, 2 -> sqrt(27 / 3) = 3
+    assert tr.tracking_rmse([0, 1]) == pytest.approx(3.0, rel=1e-15)
+    assert tr.tracking_rmse(slice(2, 3)) == pytest.approx(np.sqrt(144.0 / 3), rel=1e-15)
+    with pytest.raises(ValueError, match="no reference"):
+        Trace(t=np.zeros(2), x=np.zeros((2, 1)), u=np.zeros((1, 1))).tracking_rmse()
+
+
+def test_benchmark_tracking_metrics_by_hand():
+    """benchmarks/cells.py: J_cl = sum_i e_i' Q e_i + du_i' R du_i over the K steps (not the
+    last state), the position RMSE and the final position error on the tiny trace."""
+    from types import SimpleNamespace
+
+    from nmpc.benchmarks.cells import _tracking_metrics
+
+    tr = tiny_trace()
+    u = np.array([[1.0], [2.0]])
+    meta = {"Q": np.diag([1.0, 2.0, 0.5]), "R": np.array([[3.0]]), "uref": np.array([0.5])}
+    m = _tracking_metrics(
+        "quadrotor_hover", SimpleNamespace(meta=meta), tr.t, tr.x, u, tr.ref, [0, 1]
+    )
+    # e_0 = 0, e_1 = (3, 4, 12): 9 + 32 + 72 = 113; du = 0.5, 1.5: 3 (0.25 + 2.25) = 7.5
+    assert m["closed_loop_cost"] == pytest.approx(120.5, rel=1e-15)
+    assert m["tracking_rmse"] == pytest.approx(3.0, rel=1e-15)
+    assert m["final_position_error"] == pytest.approx(np.sqrt(2.0), rel=1e-15)
+
+
+def test_scenario_rmse_by_hand():
+    """sims.runner.Run.rmse: the true states' position RMSE over t >= the scenario's window."""
+    from types import SimpleNamespace
+
+    from nmpc.sims.runner import Run
+
+    tr = tiny_trace()
+    true_x = tr.x + np.array([0.0, 0.0, 1.0])  # the measured states are off in z only
+    scn = SimpleNamespace(window=0.05, position=[0, 1])
+    run = Run(scn, tr, true_x, controller=None, build_time=0.0, wall_time=0.0)
+    assert run.rmse() == pytest.approx(np.sqrt((25.0 + 2.0) / 2), rel=1e-15)  # t = 0.1, 0.2
+    scn.window = 1.0  # beyond the run's end: the whole run
+    assert run.rmse() == pytest.approx(3.0, rel=1e-15)

@@ -253,10 +253,33 @@ def test_ilqr_and_nlp_mpc_reach_the_same_cost():
     ocp = get_problem("car_circle")
     x0 = np.array([2.1, -0.1, np.pi / 2 + 0.1, 1.2])
     res = ILQR(ocp, N=20, dt=0.05).plan(x0)
-    sol = solve(ocp, "multiple_shooting", N=20, x0=x0)
+    sol = solve(ocp, "multiple_shooting", N=20, x0=x0, options={"tol": 1e-12})
     assert res.converged and sol.success
-    assert res.cost == pytest.approx(sol.objective, rel=1e-2)
-    np.testing.assert_allclose(res.u, sol.u, atol=1e-3)
+    # the same discrete problem: measured 2.1e-11 relative in cost, 2.5e-6 in the controls
+    # (iLQR's stop at a relative decrease of 1e-8); 10x. At tol=1e-3 they are 1.2e-6, 5.2e-4.
+    assert res.cost == pytest.approx(sol.objective, rel=2e-10)
+    np.testing.assert_allclose(res.u, sol.u, rtol=0, atol=2.5e-5)
+
+
+def test_p2_closed_loop_cost_matches_the_reference():
+    # benchmarks/PROBLEMS.md P2: J_cl = 373.994 (rounded to 1e-3) from plain CasADi + Ipopt,
+    # within 5 cm from t = 1.40 s, max tilt 0.43 rad
+    ocp = get_problem("quadrotor_hover")
+    m = ocp.meta
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
+    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+    plant.reset(np.zeros(12))
+    tr = closed_loop(ctrl, plant, steps=100)
+    assert tr.success.all()
+    dx, du = tr.x[:-1] - m["xref"], tr.u - m["uref"]
+    J = np.einsum("ki,ij,kj->", dx, m["Q"], dx) + np.einsum("ki,ij,kj->", du, m["R"], du)
+    assert J == pytest.approx(373.994, abs=1e-3)  # measured 373.99436: the rounding
+    err = np.linalg.norm(tr.x[:, :3] - m["xref"][:3], axis=1)
+    assert tr.t[np.flatnonzero(err >= 0.05)[-1] + 1] == pytest.approx(1.40)
+    assert np.max(np.abs(tr.x[:, 6:8])) == pytest.approx(0.43, abs=5e-3)  # measured 0.4343
+    # the check: final position and speed within 0.02 (measured 2.6e-5 m, 7.1e-5 m/s)
+    assert err[-1] < 2e-4 and np.linalg.norm(tr.x[-1, 3:6]) < 7e-4
+    assert np.all((tr.u >= 0.0) & (tr.u <= 0.15))
 
 
 def test_ilqr_in_the_loop_with_box_constrained_controls():

@@ -99,6 +99,31 @@ def drone_trace(K: int = 100, N: int = 10, dt: float = 0.05) -> Trace:
     )
 
 
+def _has_line(ax, x, y, z=None) -> bool:
+    """Whether ``ax`` draws a line through exactly these points (3D: with z as well)."""
+    for line in ax.get_lines():
+        if z is None:
+            data = (line.get_xdata(), line.get_ydata())
+        else:
+            data = line.get_data_3d()
+        want = (x, y) if z is None else (x, y, z)
+        if all(np.shape(d) == np.shape(w) for d, w in zip(data, want, strict=True)) and all(
+            np.array_equal(np.asarray(d, float), np.asarray(w, float))
+            for d, w in zip(data, want, strict=True)
+        ):
+            return True
+    return False
+
+
+def _has_stairs(ax, values, edges) -> bool:
+    """Whether ``ax`` draws held steps of ``values`` over ``edges``."""
+    return any(
+        np.array_equal(p.get_data().values, values) and np.array_equal(p.get_data().edges, edges)
+        for p in ax.patches
+        if hasattr(p, "get_data")
+    )
+
+
 def _png(path) -> None:
     data = path.read_bytes()
     assert len(data) > 10_000 and data.startswith(PNG)
@@ -116,16 +141,38 @@ def test_units_and_groups():
 
 
 def test_plot_trace_car(tmp_path):
-    fig = plot_trace(car_trace(), tmp_path / "car.png", title="car")
+    tr = car_trace()
+    fig = plot_trace(tr, tmp_path / "car.png", title="car")
     assert isinstance(fig, Figure)
     assert len(fig.axes) == 4 + 2 + 1 + 1  # states, controls, margins, solve time
+    ax = fig.axes
+    for i in range(4):  # each state and its reference against time, in its own panel
+        assert _has_line(ax[i], tr.t, tr.x[:, i]) and _has_line(ax[i], tr.t, tr.ref[:, i])
+        assert not _has_line(ax[i], tr.t, tr.x[:, (i + 1) % 4])
+    for j in range(2):  # the applied controls held over each step, the limits dashed
+        assert _has_stairs(ax[4 + j], tr.u[:, j], tr.t)
+        assert _has_line(ax[4 + j], [0, 1], [tr.u_lb[j]] * 2)
+        assert _has_line(ax[4 + j], [0, 1], [tr.u_ub[j]] * 2)
+    # the margins (the all-infinite column dropped) and their minimum
+    assert _has_line(ax[6], tr.t, tr.margins[:, 0])
+    assert _has_line(ax[6], tr.t, np.minimum(tr.margins[:, 0], tr.margins[:, 2]))
+    # solve and step times in ms per step; the failed step 10 is marked
+    assert _has_line(ax[7], tr.t[:-1], 1e3 * tr.solve_time)
+    assert _has_line(ax[7], tr.t[:-1], 1e3 * tr.step_time)
+    assert _has_line(ax[7], tr.t[[10]], 1e3 * tr.solve_time[[10]])
     _png(tmp_path / "car.png")
     assert len(plot_trace(car_trace(margins=False)).axes) == 4 + 2 + 1
 
 
 def test_plot_trace_drone_groups_states(tmp_path):
-    fig = plot_trace(drone_trace(), tmp_path / "drone.png")
+    tr = drone_trace()
+    fig = plot_trace(tr, tmp_path / "drone.png")
     assert len(fig.axes) == 4 + 1 + 1  # 4 groups of 3 states, the 4 thrusts, solve time
+    for i in range(12):  # state i in panel i // 3; references for the positions only
+        assert _has_line(fig.axes[i // 3], tr.t, tr.x[:, i])
+        assert not _has_line(fig.axes[(i // 3 + 1) % 4], tr.t, tr.x[:, i])
+    assert all(_has_line(fig.axes[0], tr.t, tr.ref[:, i]) for i in range(3))
+    assert all(_has_stairs(fig.axes[4], tr.u[:, j], tr.t) for j in range(4))
     _png(tmp_path / "drone.png")
 
 
@@ -142,6 +189,10 @@ def test_car_topdown(tmp_path):
         obstacles=[(0.0, 2.0, 0.2), (-2.0, 0.0, 0.15)],
     )
     assert len(fig.axes) == 1
+    tr = car_trace()
+    top = fig.axes[0]
+    assert _has_line(top, tr.x[:, 0], tr.x[:, 1]) and _has_line(top, tr.ref[:, 0], tr.ref[:, 1])
+    assert _has_line(top, track[0][:, 0], track[0][:, 1])
     _png(tmp_path / "top.png")
     no_ref = dataclasses.replace(car_trace(), ref=None, plans=None)
     assert len(plot_car_topdown(no_ref).axes) == 1
@@ -159,6 +210,9 @@ def test_drone_3d(tmp_path):
     ]
     fig = plot_drone_3d(drone_trace(), tmp_path / "d3.png", obstacles=obstacles, gates=gates)
     assert len(fig.axes) == 1 and fig.axes[0].name == "3d"
+    tr = drone_trace()
+    assert _has_line(fig.axes[0], tr.x[:, 0], tr.x[:, 1], tr.x[:, 2])
+    assert _has_line(fig.axes[0], tr.ref[:, 0], tr.ref[:, 1], tr.ref[:, 2])
     _png(tmp_path / "d3.png")
 
 

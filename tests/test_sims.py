@@ -10,6 +10,7 @@ import imageio.v2 as iio2
 import imageio.v3 as iio3
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from nmpc.ocp.models import bicycle, quadrotor
 from nmpc.sims.plants import (
@@ -154,9 +155,23 @@ def test_car_approximates_kinematic_bicycle(delta):
         f"model {np.round(ref[-1], 3)}"
     )
     assert np.all(np.isfinite(sim))
-    assert sim[-1, 0] > 0.5  # drove forward
     assert np.sign(sim[-1, 2]) == np.sign(delta) and abs(sim[-1, 2]) > 0.1  # turned that way
-    assert np.sign(sim[-1, 1]) == np.sign(delta)
+    # Physics, not round-off (MuJoCo is deterministic): with no speed loop the car coasts
+    # down from 1 to 0.88 m/s, the servos lag and the tyres slip. Measured 0.067 m, 0.056 rad,
+    # 0.116 m/s for both signs; bounds at 1.5x.
+    assert pos_err < 0.1 and np.max(err[:, 2]) < 0.085 and np.max(err[:, 3]) < 0.18
+    # The bicycle driven at the car's own measured speed isolates the steering geometry
+    # (wheelbase, Ackermann angles): measured 0.022 m and 0.033 rad (servo lag and slip).
+    t = dt * np.arange(steps + 1)
+    states = np.vstack([x0, sim])
+
+    def geometry(tt, z):
+        v = np.interp(tt, t, states[:, 3])
+        return [v * np.cos(z[2]), v * np.sin(z[2]), v * np.tan(delta) / plant.params["L"]]
+
+    ref = solve_ivp(geometry, (0.0, t[-1]), x0[:3], t_eval=t, rtol=1e-10, atol=1e-12).y.T
+    assert np.max(np.hypot(*(states[:, :2] - ref[:, :2]).T)) < 0.035
+    assert np.max(np.abs(states[:, 2] - ref[:, 2])) < 0.05
 
 
 def test_actuation_delay_noise_and_disturbances():

@@ -129,3 +129,236 @@ def test_a_solution_of_another_backend_warm_starts_any_backend(cartpole_solution
         assert warm.success
         assert warm.objective == pytest.approx(cartpole_solutions[key].objective, rel=1e-8)
         assert warm.iterations < cartpole_solutions[key].iterations
+
+
+# -- time-varying problems from t0 != 0 (issue 16) ----------------------------------------------
+TV = {
+    "A": np.array([[0.0, 1.0], [-2.0, -0.3]]),
+    "B": np.array([[0.0], [1.0]]),
+    "Q": np.diag([4.0, 0.5]),
+    "R": np.array([[0.2]]),
+    "Qf": np.diag([2.0, 1.0]),
+    "x0": np.array([1.0, -0.5]),
+    "t0": 1.3,
+    "T": 2.0,
+}
+
+
+def tv_reference(t):
+    """r(t) = [cos 1.5 t, -1.5 sin 1.5 t]: the reference in the running and terminal cost."""
+    t = np.asarray(t, float)
+    return np.stack([np.cos(1.5 * t), -1.5 * np.sin(1.5 * t)], axis=-1)
+
+
+def tv_disturbance(t):
+    """d(t) = [0, sin 2t]: time in the dynamics."""
+    return np.array([0.0, np.sin(2.0 * t)])
+
+
+def tv_tracking_ocp():
+    """x' = A x + B u + d(t), J = (x(T) - r(T))' Qf (.) + int (x - r)' Q (x - r) + u' R u."""
+    import casadi as ca
+
+    from nmpc.ocp import OCP
+
+    ocp = OCP("tv_tracking")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", 1)
+    r = ocp.reference("r", tv_reference)
+    ocp.dynamics(ca.DM(TV["A"]) @ x + ca.DM(TV["B"]) @ u + ca.vertcat(0, ca.sin(2 * ocp.t)))
+    e = x - r
+    ocp.running_cost(ca.bilin(ca.DM(TV["Q"]), e, e) + ca.bilin(ca.DM(TV["R"]), u, u))
+    ocp.terminal_cost(ca.bilin(ca.DM(TV["Qf"]), e, e))
+    ocp.initial_state(TV["x0"])
+    ocp.horizon(TV["T"])
+    return ocp
+
+
+def tv_tracking_optimum() -> float:
+    """The continuous optimum x0' P x0 + 2 s' x0 + c at t0, by scipy (V = x'Px + 2s'x + c):
+    -P' = A'P + PA - P G P + Q, -s' = (A - G P)' s - Q r + P d, -c' = r'Qr - s'G s + 2 s'd,
+    G = B R^-1 B', P(T) = Qf, s(T) = -Qf r(T), c(T) = r(T)' Qf r(T)."""
+    A, B, Q, R, Qf = (TV[k] for k in ("A", "B", "Q", "R", "Qf"))
+    G = B @ np.linalg.solve(R, B.T)
+    t0, tf = TV["t0"], TV["t0"] + TV["T"]
+
+    def rhs(t, z):
+        P, s = z[:4].reshape(2, 2), z[4:6]
+        r, d = tv_reference(t), tv_disturbance(t)
+        dP = -(A.T @ P + P @ A - P @ G @ P + Q)
+        ds = -((A - G @ P).T @ s - Q @ r + P @ d)
+        dc = -(r @ Q @ r - s @ G @ s + 2 * s @ d)
+        return np.r_[dP.ravel(), ds, dc]
+
+    rT = tv_reference(tf)
+    zT = np.r_[Qf.ravel(), -Qf @ rT, rT @ Qf @ rT]
+    z = solve_ivp(rhs, (tf, t0), zT, rtol=1e-12, atol=1e-12).y[:, -1]
+    P, s, c = z[:4].reshape(2, 2), z[4:6], z[6]
+    x0 = TV["x0"]
+    return float(x0 @ P @ x0 + 2 * s @ x0 + c)
+
+
+TV_BACKENDS = [
+    *BACKENDS,
+    ("polynomial", {"order": 3, "segments": 10, "basis": "chebyshev"}),
+    ("polynomial", {"order": 2, "segments": 5, "shooting": "multiple", "substeps": 2}),
+]
+
+
+@pytest.fixture(scope="module")
+def tv_optimum():
+    return tv_tracking_optimum()
+
+
+@pytest.fixture(scope="module")
+def tv_held_optimum():
+    """The held-control problem integrated almost exactly: Legendre collocation of degree 9
+    (a second method; its Radau-7 twin agrees to 4.8e-10)."""
+    return solve(tv_tracking_ocp(), "collocation", N=50, t0=TV["t0"], degree=9).objective
+
+
+@pytest.mark.parametrize("backend", TV_BACKENDS, ids=backend_id)
+def test_time_varying_tracking_from_t0_matches_the_riccati_optimum(
+    backend, tv_optimum, tv_held_optimum
+):
+    """The reference sampled at every RK stage and collocation point, time in the dynamics,
+    and the start time t0 = 1.3 all enter the discrete cost; scipy's backward Riccati sweep of
+    the continuous problem and a fine collocation of the held-control problem are the
+    independent references."""
+    name, opts = backend
+    sol = solve(tv_tracking_ocp(), name, N=50, t0=TV["t0"], **opts)
+    assert sol.success, sol.status
+    assert sol.t[0] == pytest.approx(TV["t0"]) and sol.t[-1] == pytest.approx(TV["t0"] + TV["T"])
+    err = abs(sol.objective - tv_optimum) / tv_optimum
+    held = opts.get("order", 0) == 0
+    if held:
+        # held controls are O(h^2) from the continuous optimum: measured 4.8e-4 at N = 50
+        assert err < 2e-3
+        # and solve the held-control problem: RK4 (one step) measured 2.4e-7 from it,
+        # collocation of degree 3 4.8e-10; 10x the RK4 figure
+        assert abs(sol.objective - tv_held_optimum) / tv_held_optimum < 2.5e-6
+    else:
+        # cubic (10 segments) and quadratic (5 segments) controls: measured 8.2e-7; 10x
+        assert err < 8e-6
+
+
+@pytest.mark.parametrize("order", [0, 1, 2, 5, 8])
+def test_control_bases_against_numpy_and_scipy(order):
+    """Chebyshev T_i(2 sigma - 1) against numpy's chebval, Bernstein against scipy's BPoly."""
+    from numpy.polynomial import chebyshev
+    from scipy.interpolate import BPoly
+
+    from nmpc.transcription.parametric import basis_values
+
+    sigma = np.linspace(0.0, 1.0, 23)
+    unit = np.eye(order + 1)
+    cheb = np.array(basis_values(sigma, order, "chebyshev"))
+    ref = np.array([chebyshev.chebval(2 * sigma - 1, unit[i]) for i in range(order + 1)])
+    np.testing.assert_allclose(cheb, ref, rtol=0, atol=5e-15)  # measured 5.6e-16
+    bern = np.array(basis_values(sigma, order, "bernstein"))
+    ref = np.array([BPoly(unit[i][:, None], [0.0, 1.0])(sigma) for i in range(order + 1)])
+    np.testing.assert_allclose(bern, ref, rtol=0, atol=5e-15)  # measured 5.6e-17; round-off
+
+
+# -- the warm-start shift (issue 16) --------------------------------------------------------------
+SHIFT_N, SHIFT_DT = 20, 0.1
+SHIFT_BACKENDS = [
+    ("single_shooting", {"substeps": 10}),
+    ("multiple_shooting", {"substeps": 10}),
+    ("collocation", {"degree": 3, "scheme": "legendre"}),
+    ("collocation", {"degree": 3, "scheme": "radau"}),
+    ("piecewise_constant", {"segments": 20, "substeps": 10}),
+    ("polynomial", {"order": 3, "segments": 20, "substeps": 10}),
+    ("polynomial", {"order": 3, "segments": 10, "substeps": 10}),
+    ("polynomial", {"order": 2, "segments": 20, "basis": "chebyshev", "shooting": "multiple"}),
+]
+#: intervals growing linearly from 1 to 2 (in relative length)
+NONUNIFORM = np.r_[0.0, np.cumsum(np.linspace(1.0, 2.0, SHIFT_N))]
+NONUNIFORM /= NONUNIFORM[-1]
+
+
+def shift_ocp():
+    """The LQ oscillator with |u| <= 1.5 (active over the first steps from x0 = (3, 0)) and the
+    terminal cost x' P x of the sampled problem's DARE, its exact cost-to-go once the bound is
+    inactive: by the principle of optimality the tail of one step's optimum is the next
+    step's optimum (exactly for held controls on a uniform grid)."""
+    import casadi as ca
+
+    from nmpc.mpc.lqr import discrete_lqr, discretize
+    from nmpc.ocp import OCP, models
+
+    m = get_problem("linear_quadratic").meta
+    _, P = discrete_lqr(*discretize(m["A"], m["B"], m["Q"], m["R"], SHIFT_DT))
+    ocp = OCP("lq_shift")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", 1, lb=-1.5, ub=1.5)
+    ocp.dynamics(models.linear(x, u, m["A"], m["B"]))
+    ocp.running_cost(ca.bilin(ca.DM(m["Q"]), x, x) + ca.bilin(ca.DM(m["R"]), u, u))
+    ocp.terminal_cost(ca.bilin(ca.DM(P), x, x))
+    ocp.initial_state()
+    ocp.horizon(SHIFT_N * SHIFT_DT)
+    return ocp
+
+
+def _overlap(slots, grid, dtau):
+    """Indices of the slots that lie where the two horizons overlap, tau <= 1 - dtau in the
+    next step's time: point values (states and their constraints) by their own tau, interval
+    quantities (controls, collocation equations, path constraints) by their interval's end."""
+    ends = grid[np.searchsorted(grid, [s.tau for s in slots], side="right").clip(max=len(grid) - 1)]
+    point = {"x", "x0", "gap", "xb"}
+    keep = [
+        s.index
+        for s, end in zip(slots, ends, strict=True)
+        if (s.tau if s.kind in point else end) <= 1 - dtau + 1e-12
+    ]
+    return np.concatenate(keep) if keep else np.zeros(0, dtype=int)
+
+
+@pytest.mark.parametrize("grid", ["uniform", "nonuniform"])
+@pytest.mark.parametrize("backend", SHIFT_BACKENDS, ids=backend_id)
+def test_the_shifted_solution_is_the_next_steps_optimum_where_the_horizons_overlap(backend, grid):
+    name, opts = backend
+    kw = {**opts, "grid": NONUNIFORM} if grid == "nonuniform" else opts
+    tight = {"tol": 1e-12}
+    first = solve(shift_ocp(), name, N=SHIFT_N, x0=[3.0, 0.0], options=tight, **kw)
+    # the next step starts from the predicted state at the end of the first interval
+    nxt = solve(shift_ocp(), name, N=SHIFT_N, x0=first.x[1], t0=first.t[1], options=tight, **kw)
+    assert first.success and nxt.success
+    nlp, a, b = first.nlp, first.result, nxt.result
+    g, dtau = nlp.method.grid, float(nlp.method.grid[1])
+    assert np.max(np.abs(first.u)) > 1.5 - 1e-6  # the control bound is active
+
+    def errors(w, lam_x, lam_g):
+        """Largest differences to the next optimum on the overlap: states at the nodes,
+        controls on a fine grid, bound and constraint multipliers."""
+        nodes = g <= 1 - dtau + 1e-12
+        xs = np.array(nlp.trajectory(w, nxt.p)[1])[:, nodes]
+        xn = np.array(nlp.trajectory(b.w, nxt.p)[1])[:, nodes]
+        tau = np.linspace(0.0, 1.0 - dtau, 200)
+        us = np.array(nlp.control.map(tau.size)(w, nxt.p, tau[None, :]))
+        un = np.array(nlp.control.map(tau.size)(b.w, nxt.p, tau[None, :]))
+        iw, ig = _overlap(nlp.w_slots, g, dtau), _overlap(nlp.g_slots, g, dtau)
+        return (
+            np.max(np.abs(xs - xn)),
+            np.max(np.abs(us - un)),
+            np.max(np.abs(lam_x[iw] - b.lam_x[iw]), initial=0.0),
+            np.max(np.abs(lam_g[ig] - b.lam_g[ig]), initial=0.0),
+        )
+
+    shifted = errors(nlp.shift_w @ a.w, nlp.shift_w @ a.lam_x, nlp.shift_g @ a.lam_g)
+    unshifted = errors(a.w, a.lam_x, a.lam_g)
+    print(f"\n{backend_id(backend)} {grid}: shifted {shifted}, unshifted {unshifted}")
+    polynomial = opts.get("order", 0) > 0 or opts.get("segments", SHIFT_N) < SHIFT_N
+    if grid == "uniform" and not polynomial:
+        # exact: measured at most 1.0e-8 (Radau's lam_g), 5e-13 to 3e-10 for the states; 10x
+        assert max(shifted) < 1e-7
+        return
+    # approximate. Non-uniform grid: the shift interpolates between nodes and the next step's
+    # held controls switch at other times (measured states 1.0e-2, controls 0.107, lam_x
+    # 9.8e-3, lam_g 1.5e-2). Polynomial controls: the held-control DARE is not their
+    # cost-to-go, and segments longer than the shift are refitted (measured 1.3e-2, 0.281,
+    # 2.9e-2, 0.103). About 2x the measured figures: any slip of the shift costs O(1).
+    tol = (0.03, 0.5, 0.06, 0.2) if polynomial else (0.02, 0.2, 0.02, 0.03)
+    assert all(e < t for e, t in zip(shifted, tol, strict=True)), (shifted, tol)
+    # and the shift does its job: the states 10x closer than unshifted (measured 0.052 worst)
+    assert shifted[0] < 0.1 * unshifted[0]
