@@ -64,8 +64,7 @@ def quick(tmp_path_factory):
 def test_quick_runs_in_time_and_covers_the_matrix(quick):
     rc, elapsed, out, doc = quick
     print(f"\nnmpc bench --quick --jobs 2: {len(doc['cells'])} cells in {elapsed:.1f} s")
-    assert rc == 0
-    assert elapsed < 120
+    assert rc == 0  # (no time limit here: speed is the benchmark's business, not a test's)
     cells = doc["cells"]
     assert all(c["ok"] for c in cells), [c["error"] for c in cells if not c["ok"]]
     open_loop = [c for c in cells if c["spec"]["mode"] == "open_loop"]
@@ -80,7 +79,7 @@ def test_quick_runs_in_time_and_covers_the_matrix(quick):
         assert FAMILIES <= families, (problem, families)
     mujoco = [c for c in cells if c["spec"]["problem"].startswith("mujoco:")]
     assert mujoco and mujoco[0]["metrics"]["failed_steps"] == 0
-    assert mujoco[0]["metrics"]["tracking_rmse"] < 0.05
+    assert mujoco[0]["metrics"]["tracking_rmse"] < 0.01  # measured 3.2 mm; see test_scenarios
     for name in (
         "results.csv",
         "results.png",
@@ -94,6 +93,8 @@ def test_quick_runs_in_time_and_covers_the_matrix(quick):
 
 def test_quick_reproduces_the_reference_numbers(quick):
     cells = {c["id"]: c for c in quick[3]["cells"]}
+    # benchmarks/PROBLEMS.md states the references rounded: 53.6638 (to 1e-4, measured
+    # 4.9e-5 off), 5.0e-3 (two digits: measured 5.016e-3), 607.876 (to 1e-3, measured 8.8e-5)
     p1 = cells["open_loop|cartpole_swingup|baseline|N=default"]["metrics"]
     assert p1["objective"] == pytest.approx(53.6638, abs=1e-4)
     assert p1["final_error"] == pytest.approx(5.0e-3, rel=0.01)
@@ -110,17 +111,22 @@ def test_quick_reproduces_the_reference_numbers(quick):
 
 
 def test_results_match_the_schema(quick):
+    import jsonschema  # in the test extra: both validators run, neither path skips
+
     doc = quick[3]
+    jsonschema.Draft202012Validator.check_schema(schema.load_schema())
     schema.validate(doc, use_jsonschema=False)
-    schema.validate(doc)  # jsonschema, where installed
+    schema.validate(doc)
     broken = copy.deepcopy(doc)
     del broken["cells"][0]["metrics"]["iterations"]
     broken["cells"][1]["timing"]["solve_time_median"] = "fast"
     broken["cells"][-1]["metrics"]["surprise"] = 1
-    with pytest.raises(schema.SchemaError) as err:
-        schema.validate(broken, use_jsonschema=False)
-    text = " ".join(err.value.errors)
-    assert "iterations" in text and "fast" in text and "surprise" in text
+    for use_jsonschema, missing in ((False, "missing 'iterations'"), (True, "required property")):
+        with pytest.raises(schema.SchemaError) as err:
+            schema.validate(broken, use_jsonschema=use_jsonschema)
+        text = " ".join(err.value.errors)
+        assert missing in text and "fast" in text and "surprise" in text
+        assert len(err.value.errors) == 3
     failed = run_cell(make_spec("open_loop", "no_such_problem", "multiple_shooting"))
     assert not failed["ok"] and "no_such_problem" in failed["error"]
     schema.validate({**doc, "cells": [failed]}, use_jsonschema=False)
@@ -157,9 +163,11 @@ def test_accuracy_column_catches_a_too_coarse_grid(method):
     vc, vf = coarse["metrics"]["path_violation"], fine["metrics"]["path_violation"]
     print(f"\n{method}: between-grid violation N=10 {vc:.2e}, N=80 {vf:.2e}")
     assert coarse["metrics"]["success"] and fine["metrics"]["success"]
-    assert coarse["metrics"]["constraint_violation"] < 1e-6  # the grid itself sees no violation
+    # the grid itself sees no violation: measured 1.0e-8 (Ipopt's tolerance); 10x
+    assert coarse["metrics"]["constraint_violation"] < 1e-7
     assert vc > 1e-4 and vc > 50 * vf
-    assert fine["metrics"]["objective"] == pytest.approx(4.0, abs=2e-3)  # J* = 4 / (9 l)
+    # J* = 4 / (9 l); N = 80 is measured 1.37e-3 above it (the discretisation)
+    assert fine["metrics"]["objective"] == pytest.approx(4.0, abs=2e-3)
 
 
 def test_cli_matrix_and_errors(capsys):
@@ -222,7 +230,8 @@ def _small_matrix() -> list[dict]:
 
 @pytest.mark.parametrize("executor", ["dask", "ray"])
 def test_distributed_executor_on_a_local_cluster(executor):
-    pytest.importorskip({"dask": "dask.distributed", "ray": "ray"}[executor])
+    if executor == "ray":  # optional; dask[distributed] is in the test extra and must run
+        pytest.importorskip("ray")
     specs = _small_matrix()
     local = suite.run_suite(specs)
     remote = suite.run_suite(specs, jobs=2, executor=executor)

@@ -43,7 +43,7 @@ def test_solve_with_pontryagin_and_hjb(capsys):
         == 0
     )
     v = float(capsys.readouterr().out.split("V(x0)")[1].split()[0])
-    assert v == pytest.approx(2.0, abs=0.1)
+    assert v == pytest.approx(2.0, abs=0.05)  # the grid's O(dx + dt) error: measured 0.019
 
 
 def test_exact_methods_say_where_they_do_not_apply(capsys):
@@ -156,7 +156,8 @@ def test_unified_flags_drive_solve(tmp_path, capsys):
     )
     data = json.loads(out.read_text())
     assert data["success"] and len(data["t"]) == 21
-    assert data["objective"] == pytest.approx(4.0, rel=2e-2)  # J* = 4 / (9 l) = 4 for l = 1/9
+    # J* = 4 / (9 l) = 4 for l = 1/9; N = 20 is O(h^2) above it: measured 5.1e-3
+    assert data["objective"] == pytest.approx(4.0, rel=1e-2)
     assert fig.stat().st_size > 10_000
     assert "Solve_Succeeded" in capsys.readouterr().out
 

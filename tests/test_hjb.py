@@ -95,8 +95,9 @@ def test_min_time_value_double_integrator(min_time):
     # The target box saves about R_TARGET; the grid error is O(dx + dt) ~ 0.05.
     assert min_time.value([1.0, 0.0]) == pytest.approx(2.0, abs=0.1)
     assert min_time.value([-1.0, 0.0]) == pytest.approx(2.0, abs=0.1)
-    assert min_time.value([0.5, -1.0]) == pytest.approx(1.0, abs=0.1)
-    assert min_time.value([-0.5, 1.0]) == pytest.approx(1.0, abs=0.1)
+    # measured 2.2e-2 at (+-1, 0) and 3.7e-3 here
+    assert min_time.value([0.5, -1.0]) == pytest.approx(1.0, abs=0.03)
+    assert min_time.value([-0.5, 1.0]) == pytest.approx(1.0, abs=0.03)
     assert min_time.value([0.0, 0.0]) == 0.0
 
 
@@ -147,7 +148,8 @@ def test_min_time_1d_exact_and_unreachable():
         dt=0.05,
     )
     x = np.linspace(-0.5, 1.0, 16)
-    np.testing.assert_allclose(sol.value(x[:, None]), x + 0.5, atol=1e-9)  # time = distance
+    # time = distance, exact on the grid: measured 4.4e-16
+    np.testing.assert_allclose(sol.value(x[:, None]), x + 0.5, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(sol.policy(np.array([[0.3], [0.9]])), [[-1.0], [-1.0]])
     drift = solve_min_time(
         lambda x, u: np.ones_like(x),
@@ -169,7 +171,7 @@ def test_interpolant_is_exact_for_multilinear_functions_in_3d():
     pts = np.random.default_rng(1).uniform([-1, -2, 0], [1, 2, 1], size=(200, 3))
     exact = pts[:, 0] + 2 * pts[:, 1] * pts[:, 2] - pts[:, 0] * pts[:, 1] * pts[:, 2]
     np.testing.assert_allclose(sol.value(pts), exact, atol=1e-12)
-    assert sol.value([5.0, 0.0, 0.0]) == pytest.approx(1.0)  # clamped onto x1 = 1
+    assert sol.value([5.0, 0.0, 0.0]) == pytest.approx(1.0, abs=1e-12)  # clamped onto x1 = 1
 
 
 def test_control_box_samples_tensor_grid():

@@ -90,3 +90,12 @@ def test_scenario_rmse_by_hand():
     assert run.rmse() == pytest.approx(np.sqrt((25.0 + 2.0) / 2), rel=1e-15)  # t = 0.1, 0.2
     scn.window = 1.0  # beyond the run's end: the whole run
     assert run.rmse() == pytest.approx(3.0, rel=1e-15)
+
+
+def test_a_controller_without_constraints_records_no_margins():
+    ocp = get_problem("min_time_double_integrator")
+    ctrl = Feedback(lambda x, t: -np.sign(x[:1] + x[1:] * np.abs(x[1:]) / 2), nx=2, nu=1, dt=0.05)
+    plant = ModelPlant(ocp)
+    plant.reset([1.0, 0.0])
+    tr = closed_loop(ctrl, plant, steps=4)
+    assert tr.margins.shape == (5, 0) and tr.max_violation() == 0.0

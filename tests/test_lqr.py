@@ -59,8 +59,8 @@ def test_discrete_recursion_converges_to_the_dare():
     Ad, Bd, Qd, Rd, Sd = discretize(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], 0.1)
     K, P = discrete_lqr(Ad, Bd, Qd, Rd, Sd)
     Ks, Ps = discrete_riccati_recursion(Ad, Bd, Qd, Rd, np.zeros((2, 2)), 400, Sd)
-    np.testing.assert_allclose(Ps[0], P, atol=1e-9)
-    np.testing.assert_allclose(Ks[0], K, atol=1e-9)
+    np.testing.assert_allclose(Ps[0], P, rtol=0, atol=1e-13)  # 400 steps: measured 1.3e-14
+    np.testing.assert_allclose(Ks[0], K, rtol=0, atol=5e-14)  # measured 4.9e-15
     assert np.all(np.abs(np.linalg.eigvals(Ad - Bd @ K)) < 1)
 
 
@@ -69,8 +69,9 @@ def test_finite_horizon_riccati_matches_the_direct_method():
     sched = finite_horizon_lqr(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], LQ["Qf"], LQ["T"])
     J = LQ["x0"] @ sched.P[0] @ LQ["x0"]
     sol = solve(ocp, "polynomial", N=50, order=3, segments=10)
-    assert sol.objective == pytest.approx(J, rel=1e-5)
-    # and its gain is the optimal feedback at t = 0: u*(0) = -K(0) x0
+    assert sol.objective == pytest.approx(J, rel=8e-6)  # cubic controls: measured 8.3e-7
+    # and its gain is the optimal feedback at t = 0: u*(0) = -K(0) x0 (measured 1.9e-4: the
+    # cubic's error is largest at the segment ends)
     np.testing.assert_allclose(sol.control(0.0), -sched.gain(0.0) @ LQ["x0"], atol=2e-3)
 
 
@@ -79,7 +80,8 @@ def test_linearisation_of_the_quadrotor_at_hover():
     m = ocp.meta
     lin = linearize(ocp, m["xref"], m["uref"])
     # hover: z'' = sum(df)/m, x'' = g theta, y'' = -g phi
-    assert lin.A[3, 7] == pytest.approx(9.81) and lin.A[4, 6] == pytest.approx(-9.81)
+    assert lin.A[3, 7] == pytest.approx(9.81, abs=1e-12)  # exact derivatives: measured 0
+    assert lin.A[4, 6] == pytest.approx(-9.81, abs=1e-12)
     np.testing.assert_allclose(lin.B[5], np.full(4, 1 / 0.027))
     np.testing.assert_allclose(lin.Ql, m["Q"])
     np.testing.assert_allclose(lin.Rl, m["R"])
@@ -107,4 +109,4 @@ def test_finite_horizon_lqr_controller_reproduces_the_riccati_cost():
     J = 0.001 * np.sum(np.einsum("ki,ij,kj->k", x, LQ["Q"], x) + LQ["R"][0, 0] * u[:, 0] ** 2)
     J += tr.x[-1] @ LQ["Qf"] @ tr.x[-1]
     J_opt = LQ["x0"] @ ctrl.schedule.P[0] @ LQ["x0"]
-    assert J == pytest.approx(J_opt, rel=2e-3)  # sampled at 1 kHz
+    assert J == pytest.approx(J_opt, rel=2e-3)  # sampled at 1 kHz: measured 5.3e-4

@@ -55,7 +55,8 @@ def test_unconstrained_mpc_with_lqr_terminal_cost_is_the_lqr_law(backend):
     )
     for x0 in ([1.0, -0.5], [-0.3, 2.0]):
         u = ctrl.step(np.array(x0), 0.0)
-        np.testing.assert_allclose(u, -K @ np.array(x0), atol=1e-6)
+        # against expm: measured 7.0e-10 (Legendre-3), 3.8e-11 (RK4, 20 substeps); 10x
+        np.testing.assert_allclose(u, -K @ np.array(x0), rtol=0, atol=7e-9)
 
 
 def test_without_terminal_cost_a_short_horizon_is_not_lqr():
@@ -117,10 +118,11 @@ def test_p3_closed_loop_cost_matches_the_reference():
     tr = closed_loop(ctrl, plant, steps=200, reference=m["xr"])
     dx, du = tr.x[:-1] - m["xr"](tr.t[:-1]), tr.u - m["ur"]
     J = np.einsum("ki,ij,kj->", dx, m["Q"], dx) + np.einsum("ki,ij,kj->", du, m["R"], du)
-    assert J == pytest.approx(607.876, abs=2e-3)
+    assert J == pytest.approx(607.876, abs=1e-3)  # measured 8.8e-5 off: the reference's rounding
+    # benchmarks/PROBLEMS.md's check asks 0.1 m and 0.05 m; measured 1.2e-6 m, 4.1e-7 m; 10x
     late = tr.t >= 5.0
-    assert np.max(np.linalg.norm(tr.x[late, :2] - tr.ref[late, :2], axis=1)) < 0.1
-    assert np.max(np.abs(np.linalg.norm(tr.x[late, :2], axis=1) - 2.0)) < 0.05
+    assert np.max(np.linalg.norm(tr.x[late, :2] - tr.ref[late, :2], axis=1)) < 1.2e-5
+    assert np.max(np.abs(np.linalg.norm(tr.x[late, :2], axis=1) - 2.0)) < 4e-6
 
 
 def test_the_nlp_and_solver_are_built_once(monkeypatch):
@@ -178,7 +180,8 @@ def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch
         np.testing.assert_allclose(
             tr.u[i], np.clip(plans[i - 1][2][1], ocp.compile().u_lb, ocp.compile().u_ub)
         )
-    assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.3)
+    # on the circle despite every third solve failing: measured 0.039 off after 30 steps
+    assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.1)
 
 
 def test_iteration_cap_counts_as_failure_and_the_loop_runs_on():
@@ -220,7 +223,7 @@ def test_soft_constraints_recover_from_a_violating_state():
     inside = np.flatnonzero(np.abs(tr.x[:, 1]) <= 1.0 + 1e-6)
     assert inside[0] <= 4  # back within the limit after braking at full force
     assert np.all(np.abs(tr.x[inside[0] :, 1]) <= 1.0 + 1e-5)
-    assert abs(tr.x[-1, 0] - 1.0) < 0.05
+    assert abs(tr.x[-1, 0] - 1.0) < 5e-3  # measured 1.2e-3 (still settling after 2 s)
 
 
 def test_terminal_set_constraint():
@@ -261,6 +264,19 @@ def test_ilqr_and_nlp_mpc_reach_the_same_cost():
     np.testing.assert_allclose(res.u, sol.u, rtol=0, atol=2.5e-5)
 
 
+def test_ilqr_and_multiple_shooting_agree_on_a_time_varying_problem_from_t0():
+    """Time in the dynamics and a reference in the running and terminal costs, from t0 = 1.3:
+    iLQR's RK4 stages must sample both where multiple shooting does."""
+    from test_transcriptions import TV, tv_tracking_ocp
+
+    res = ILQR(tv_tracking_ocp(), N=50, dt=0.04).plan(TV["x0"], t0=TV["t0"])
+    sol = solve(tv_tracking_ocp(), "multiple_shooting", N=50, t0=TV["t0"], options={"tol": 1e-12})
+    assert res.converged and sol.success
+    # LQ: iLQR converges in two iterations; measured 6.4e-16 in cost, 1.0e-8 in the controls
+    assert res.cost == pytest.approx(sol.objective, rel=1e-12)
+    np.testing.assert_allclose(res.u, sol.u, rtol=0, atol=1e-7)
+
+
 def test_p2_closed_loop_cost_matches_the_reference():
     # benchmarks/PROBLEMS.md P2: J_cl = 373.994 (rounded to 1e-3) from plain CasADi + Ipopt,
     # within 5 cm from t = 1.40 s, max tilt 0.43 rad
@@ -290,7 +306,7 @@ def test_ilqr_in_the_loop_with_box_constrained_controls():
     plant.reset(np.zeros(12))
     tr = closed_loop(ctrl, plant, steps=60)
     assert np.all((tr.u >= -1e-12) & (tr.u <= 0.15 + 1e-12))
-    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 0.05
+    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 5e-3  # measured 2.0e-3 (settling)
 
 
 def test_bad_input_to_the_controller():

@@ -44,9 +44,9 @@ def test_indirect_lq_matches_riccati(riccati):
     J_ref = x0 @ riccati(0.0) @ x0
     assert sol.success, sol.status
     assert hamiltonian(ocp.compile()).kind == "quadratic"
-    assert abs(sol.objective - J_ref) / J_ref < 1e-6
-    np.testing.assert_allclose(sol.lam[0], 2 * riccati(0.0) @ x0, atol=1e-7)
-    assert np.ptp(sol.H) < 1e-8  # autonomous, fixed T: H constant
+    assert abs(sol.objective - J_ref) / J_ref < 1e-7  # measured 1.2e-8
+    np.testing.assert_allclose(sol.lam[0], 2 * riccati(0.0) @ x0, rtol=0, atol=1e-9)  # 9.3e-11
+    assert np.ptp(sol.H) < 1e-10  # autonomous, fixed T: H constant; measured 1.3e-11
 
 
 def test_indirect_parametric_initial_state(riccati):
@@ -56,17 +56,18 @@ def test_indirect_parametric_initial_state(riccati):
         solve_indirect(ocp)
     x0 = np.array([0.3, 1.0])
     sol = solve_indirect(ocp, x0=x0)
-    assert abs(sol.objective - x0 @ riccati(0.0) @ x0) < 1e-6
+    assert abs(sol.objective - x0 @ riccati(0.0) @ x0) < 1e-7  # measured 1.2e-8
 
 
 def test_indirect_min_time_bang_bang():
     sol = solve_indirect(min_time_double_integrator())
     assert sol.success, sol.status
-    assert abs(sol.T - 2.0) < 1e-3
-    assert sol.switch_times.shape == (1,) and abs(sol.switch_times[0] - 1.0) < 1e-3
+    # the switching-time equations are solved to round-off: measured 2.2e-15 and 8.9e-16
+    assert abs(sol.T - 2.0) < 1e-13
+    assert sol.switch_times.shape == (1,) and abs(sol.switch_times[0] - 1.0) < 1e-13
     assert np.all(sol.u[sol.t < 0.99] == -1) and np.all(sol.u[sol.t > 1.01] == 1)
-    np.testing.assert_allclose(sol.H, -1.0, atol=1e-8)  # H = -dE/dT = -1
-    np.testing.assert_allclose(sol.x[-1], 0.0, atol=1e-8)
+    np.testing.assert_allclose(sol.H, -1.0, rtol=0, atol=1e-13)  # H = -dE/dT = -1; 1.8e-15
+    np.testing.assert_allclose(sol.x[-1], 0.0, rtol=0, atol=1e-13)  # measured 2.7e-15
 
 
 def test_indirect_min_time_from_direct_guess():
@@ -78,8 +79,8 @@ def test_indirect_min_time_from_direct_guess():
     sol = solve_indirect(ocp, guess=solve(ocp, "collocation", N=20))
     root = np.sqrt(1.5)
     assert sol.success, sol.status
-    assert abs(sol.T - (1 + 2 * root)) < 1e-6
-    np.testing.assert_allclose(sol.switch_times, [1 + root], atol=1e-6)
+    assert abs(sol.T - (1 + 2 * root)) < 1e-13  # measured 3.1e-15
+    np.testing.assert_allclose(sol.switch_times, [1 + root], rtol=0, atol=1e-13)  # 4.4e-16
 
 
 def test_indirect_fixed_time_bang_bang_partial_endpoint():
@@ -94,10 +95,10 @@ def test_indirect_fixed_time_bang_bang_partial_endpoint():
     ocp.horizon(2.0)
     sol = solve_indirect(ocp)
     assert sol.success, sol.status
-    assert abs(sol.objective + 1.0) < 1e-9
-    np.testing.assert_allclose(sol.switch_times, [1.0], atol=1e-9)
+    assert abs(sol.objective + 1.0) < 1e-13  # measured 8.9e-16
+    np.testing.assert_allclose(sol.switch_times, [1.0], rtol=0, atol=1e-13)  # measured 0
     # lam(T) = dE/dx + nu de/dx = (1, nu)
-    np.testing.assert_allclose(sol.lam[-1], [1.0, sol.nu[0]], atol=1e-9)
+    np.testing.assert_allclose(sol.lam[-1], [1.0, sol.nu[0]], rtol=0, atol=1e-13)  # 0
 
 
 def _quartic() -> OCP:
@@ -137,6 +138,7 @@ def test_indirect_newton_and_clipped_match_collocation(make, kind):
     sol = solve_indirect(make())
     ref = solve(make(), "collocation", N=100)
     assert sol.success, sol.status
+    # collocation at N = 100 is O(h^2) from the optimum: measured 2.2e-5 (bounded LQ)
     assert abs(sol.objective - ref.objective) / ref.objective < 5e-5
     if kind == "quadratic":  # the bound is active at the start
         assert np.isclose(sol.u.min(), -0.5) and np.isclose(sol.u.max(), 0.5)

@@ -18,10 +18,14 @@ from nmpc.sims.render import VIDEO_FORMATS, try_make_recorder
 from nmpc.sims.runner import Run, frame_overlays, prediction_error, run
 from nmpc.sims.scenarios import DEFAULT_SCENARIO, SCENARIOS, build, stadium_path
 
-#: the figure-eight position RMSE bound asserted for every transcription (measured: 1.9 mm)
-FIGURE8_RMSE = 0.005
-#: the car circle's required position RMSE at 1.5 m/s, over one lap after t = 4 s
-CIRCLE_RMSE = 0.05
+# Closed loops in MuJoCo: the physics is deterministic, but Ipopt's iterates (and so the
+# applied controls) may differ in the last digits across platforms and BLAS builds, which a
+# closed loop amplifies; bounds are 3x the measured figures.
+#: the figure-eight position RMSE bound for every transcription (measured 1.8 mm)
+FIGURE8_RMSE = 0.0055
+#: the car circle's position RMSE at 1.5 m/s over one lap after t = 4 s (measured 3.2 mm;
+#: issue 4 required 5 cm)
+CIRCLE_RMSE = 0.01
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +42,7 @@ def test_hover_recovers_from_a_half_metre_offset_within_5_cm_and_holds(hover):
     scn, tr, x = hover.scenario, hover.trace, hover.true_x
     target = scn.reference(tr.t[:1])[0, :3]
     err = np.linalg.norm(x[:, :3] - target, axis=1)
-    assert err[0] == pytest.approx(0.5)
+    assert err[0] == pytest.approx(0.5, abs=1e-12)  # the start offset: measured 0
     settled = hover.outcome["settled within 5 cm at [s]"]
     print(
         f"\nhover: within 5 cm from t = {settled:.2f} s to the end ({tr.t[-1]:.1f} s), "
@@ -46,7 +50,7 @@ def test_hover_recovers_from_a_half_metre_offset_within_5_cm_and_holds(hover):
         f"{np.median(tr.solve_time) * 1e3:.1f} ms"
     )
     assert settled <= 1.5 and tr.t[-1] - settled >= 2.0
-    assert np.all(err[tr.t >= settled] < 0.05) and err[-1] < 1e-3
+    assert np.all(err[tr.t >= settled] < 0.05) and err[-1] < 1e-5  # measured 3.3e-6 m
     assert not tr.fallback.any()
 
 
@@ -75,7 +79,7 @@ def test_car_tracks_the_circle_at_1_5_m_per_s_within_5_cm(circle):
         f"off the circle at rest: {tr.tracking_rmse([0, 1]) * 1e3:.0f} mm"
     )
     assert tr.t[-1] - scn.window >= 2 * np.pi * 2.0 / 1.5 - 1e-9  # a whole lap in the window
-    assert np.mean(circle.true_x[lap, 3]) == pytest.approx(1.5, abs=0.02)
+    assert np.mean(circle.true_x[lap, 3]) == pytest.approx(1.5, abs=7e-3)  # measured 2.3e-3
     assert circle.rmse() < CIRCLE_RMSE
     assert tr.summary()["failed_steps"] == 0
 
@@ -110,11 +114,11 @@ def test_constraint_scenarios_keep_clear_of_the_obstacles():
     lane = run(build("car", "lane_change"))
     print(f"\ndrone obstacle: {pillar.outcome}\ncar lane change: {lane.outcome}")
     assert pillar.outcome["min distance to the pillar [m]"] > 0.05
-    assert pillar.outcome["final error [m]"] < 0.01
+    assert pillar.outcome["final error [m]"] < 1e-5  # measured 2.6e-6
     assert lane.outcome["min footprint clearance to the obstacle [m]"] > 0.0
     assert lane.outcome["tyres on the road"] == 1.0
     assert lane.outcome["max lateral displacement [m]"] > 0.2
-    assert lane.outcome["final lateral error [m]"] < 0.02
+    assert lane.outcome["final lateral error [m]"] < 7e-5  # measured 2.2e-5
 
 
 def test_model_versus_mujoco_prediction_error_over_one_second(hover, circle):
@@ -134,10 +138,13 @@ def test_model_versus_mujoco_prediction_error_over_one_second(hover, circle):
         f"  car, bicycle with the estimated d:   {car_d['position_median'] * 1e3:.1f} / "
         f"{car_d['position_max'] * 1e3:.1f} mm"
     )
-    assert rk4["position_max"] < 1e-3  # the exact configuration: below a millimetre
-    assert quad["position_median"] < 5e-3
-    assert 0.01 < car["position_median"] < 0.3  # the kinematic model is an approximation
-    assert car_d["position_median"] < car["position_median"] / 3  # the estimate explains most
+    # the exact configuration (MuJoCo's RK4 at 2 ms): measured 1.0e-7 m; 10x
+    assert rk4["position_max"] < 1e-6
+    # implicitfast against the RK4 model: measured 1.6e-4 m; the rest is physics, measured
+    # figures 2-3x (deterministic, but the closed loop's controls carry Ipopt's last digits)
+    assert quad["position_median"] < 5e-4
+    assert 0.05 < car["position_median"] < 0.2  # the kinematic model: measured 0.101 m
+    assert car_d["position_median"] < car["position_median"] / 5  # measured a factor 9.6
 
 
 def test_cli_writes_summary_video_plot_and_trace(tmp_path, capsys):

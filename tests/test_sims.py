@@ -59,8 +59,9 @@ def test_quadrotor_matches_model_with_rk4():
         f"max state error {state_err:.2e}"
     )
     assert np.ptp(sim[:, 2]) > 0.05 and np.ptp(sim[:, 8]) > 0.05  # it really climbs and yaws
-    assert pos_err < 1e-3
-    assert plant.t == pytest.approx(1.0)
+    # the same ODE: MuJoCo's RK4 at 1 ms against CVODES at 1e-12, measured 2.2e-10 m; 10x
+    assert pos_err < 2e-9
+    assert plant.t == pytest.approx(1.0, abs=1e-14)  # 100 steps of 0.01 s: measured 6.7e-16
 
 
 @pytest.mark.parametrize(
@@ -83,8 +84,8 @@ def test_yaw_is_unwrapped_continuously():
     plant = QuadrotorPlant(integrator="rk4")
     plant.reset([0, 0, 1, 0, 0, 0, 0, 0, 3.0, 0, 0, 2.0])  # yawing at 2 rad/s through +pi
     yaw = [plant.apply(plant.u_idle, 0.02)[8] for _ in range(50)]
-    assert np.allclose(np.diff(yaw), 0.04, atol=1e-6)
-    assert yaw[-1] == pytest.approx(5.0, abs=1e-5)
+    assert np.allclose(np.diff(yaw), 0.04, rtol=0, atol=1e-14)  # measured 9.2e-16
+    assert yaw[-1] == pytest.approx(5.0, abs=1e-14)  # measured 0
 
 
 def test_parameters_read_from_mjmodel_are_nominal():
@@ -105,17 +106,18 @@ def test_parameters_read_from_mjmodel_are_nominal():
     assert np.array_equal(quad["u_max"], np.full(4, 0.15))
 
     heavy = quadrotor_parameters(load_model("quadrotor_heavy.xml"))
-    assert heavy["m"] == pytest.approx(1.3)
-    assert 4 * heavy["u_max"][0] / (heavy["m"] * heavy["g"]) == pytest.approx(4.0, abs=0.01)
+    assert heavy["m"] == pytest.approx(1.3, abs=1e-12)  # read from the XML: measured 0
+    # thrust-to-weight about 4 (the XML's rounded ctrlrange): measured 3.99906
+    assert 4 * heavy["u_max"][0] / (heavy["m"] * heavy["g"]) == pytest.approx(4.0, abs=2e-3)
 
     car = car_parameters(CarPlant().model)
     assert car["L"] == pytest.approx(0.26, abs=1e-12)
     assert car["track"] == pytest.approx(0.2, abs=1e-12)
-    assert car["wheel_radius"] == pytest.approx(0.05)
-    assert car["mass"] == pytest.approx(1.54)
+    assert car["wheel_radius"] == pytest.approx(0.05, abs=1e-12)  # measured 0
+    assert car["mass"] == pytest.approx(1.54, abs=1e-12)  # sum of the bodies: measured 2.2e-16
     inner, _ = ackermann_angles(car["u_max"][1], car["L"], car["track"])
-    assert inner == pytest.approx(0.6)  # the steering servo limit
-    assert car["u_min"][0] == pytest.approx(-car["u_max"][0]) and car["u_max"][0] > 3.0
+    assert inner == pytest.approx(0.6, abs=1e-12)  # the steering servo limit: measured 1.1e-16
+    assert car["u_min"][0] == -car["u_max"][0] and car["u_max"][0] > 3.0
 
 
 def test_parameters_reject_a_model_the_prediction_model_does_not_describe():
@@ -133,8 +135,8 @@ def test_ackermann_inner_wheel_turns_further():
     left, right = ackermann_angles(0.3, 0.26, 0.2)
     assert left > 0.3 > right > 0
     for angle, y in ((left, 0.1), (right, -0.1)):  # both wheel axles meet at the turning centre
-        assert 0.26 / np.tan(angle) + y == pytest.approx(0.26 / np.tan(0.3))
-    assert ackermann_angles(-0.3, 0.26, 0.2) == pytest.approx((-right, -left))
+        assert 0.26 / np.tan(angle) + y == pytest.approx(0.26 / np.tan(0.3), rel=1e-12)  # 0
+    assert ackermann_angles(-0.3, 0.26, 0.2) == pytest.approx((-right, -left), abs=1e-15)
 
 
 @pytest.mark.parametrize("delta", [0.1, -0.1])
@@ -194,7 +196,7 @@ def test_actuation_delay_noise_and_disturbances():
             quad.apply(quad.u_idle, 0.02)
         return quad.state[:3] - np.array(quad.default_state[:3])
 
-    assert np.allclose(hover_drift(Disturbance()), 0, atol=1e-9)
+    assert np.allclose(hover_drift(Disturbance()), 0, atol=1e-12)  # measured 0: exact hover
     assert hover_drift(Disturbance(wind=(0.02, 0.0, 0.0)))[0] > 0.05
     assert hover_drift(Disturbance(payload=0.005))[2] < -0.05
 

@@ -6,7 +6,7 @@ from conftest import BACKENDS, backend_id
 from scipy.integrate import solve_ivp
 
 from nmpc.ocp.library import get_problem
-from nmpc.transcription import resimulate, solve
+from nmpc.transcription import get_method, resimulate, solve
 
 
 def riccati_cost(meta) -> float:
@@ -31,10 +31,10 @@ def test_linear_quadratic_matches_riccati(backend):
     sol = solve(ocp, name, N=50, **opts)
     assert sol.success, sol.status
     # piecewise-constant controls (shooting, collocation) are O(h^2) from the continuous
-    # optimum: 2.2e-4 at N = 50; cubic controls on 10 segments reach 8e-7.
+    # optimum: measured 2.21e-4 at N = 50; cubic controls on 10 segments 8.3e-7; 10x that
     assert abs(sol.objective - J) / J < 1e-3
     if name == "polynomial":
-        assert abs(sol.objective - J) / J < 1e-5
+        assert abs(sol.objective - J) / J < 8e-6
 
 
 @pytest.mark.parametrize("backend", BACKENDS, ids=backend_id)
@@ -42,13 +42,13 @@ def test_minimum_time_double_integrator(backend):
     name, opts = backend
     sol = solve(get_problem("min_time_double_integrator"), name, N=50, **opts)
     assert sol.success, sol.status
-    assert abs(sol.T - 2.0) < 1e-2
+    assert abs(sol.T - 2.0) < 3.5e-7  # measured 3.5e-8 (held), 2.6e-8 (cubic)
     # bang-bang with a single switch at t = 1 (Pontryagin): -1 then +1
     u = sol.control(np.linspace(0.02, 1.98, 99) * sol.T / 2.0)[:, 0]
     switches = np.flatnonzero(np.diff(np.sign(u)) != 0)
     assert len(switches) == 1
     t_switch = np.linspace(0.02, 1.98, 99)[switches[0]] * sol.T / 2.0
-    assert abs(t_switch - 1.0) < 0.06
+    assert abs(t_switch - 1.0) < 0.03  # measured 0.020: the spacing of the sampled times
     assert np.all(np.abs(u) <= 1 + 1e-6)
 
 
@@ -62,24 +62,28 @@ def test_cartpole_all_backends_converge_and_agree(cartpole_solutions):
     costs = {}
     for key, sol in cartpole_solutions.items():
         assert sol.success, (key, sol.status)
-        np.testing.assert_allclose(sol.x[-1], [0, np.pi, 0, 0], atol=1e-6)
+        np.testing.assert_allclose(sol.x[-1], [0, np.pi, 0, 0], rtol=0, atol=1e-12)  # 1e-13
         assert np.all(np.abs(sol.u) <= 20 + 1e-6)
         costs[key] = sol.objective
-    # benchmarks/PROBLEMS.md P1 reference optima (plain CasADi + Ipopt)
-    assert costs["multiple_shooting"] == pytest.approx(53.6638, abs=1e-3)
-    assert costs["single_shooting"] == pytest.approx(53.6638, abs=1e-3)
-    assert costs["collocation-degree3-schemelegendre"] == pytest.approx(53.6628, abs=1e-3)
+    # benchmarks/PROBLEMS.md P1 reference optima (plain CasADi + Ipopt), rounded to 1e-4:
+    # measured 4.9e-5 and 3.9e-5 off
+    assert costs["multiple_shooting"] == pytest.approx(53.6638, abs=1e-4)
+    assert costs["single_shooting"] == pytest.approx(53.6638, abs=1e-4)
+    assert costs["collocation-degree3-schemelegendre"] == pytest.approx(53.6628, abs=1e-4)
+    # cubic controls are a richer family: measured 0.47 % below the held controls
     values = np.array(list(costs.values()))
-    assert values.max() / values.min() - 1 < 0.03, costs
+    assert values.max() / values.min() - 1 < 0.01, costs
 
 
 def test_cartpole_resimulation_reaches_the_same_final_state(cartpole_solutions):
     for key, sol in cartpole_solutions.items():
         res = resimulate(sol)
-        # RK4 with one step of 0.04 s is accurate to ~5e-3 (benchmarks/PROBLEMS.md P1) with held
-        # controls, ~2e-2 with cubic ones (the optimiser moves faster); collocation of
-        # degree 3 to ~2e-6.
-        tol = {"collocation": 1e-4, "polynomial": 3e-2}.get(key.split("-")[0], 1e-2)
+        # RK4 with one step of 0.04 s: measured 5.0e-3 with held controls (benchmarks/
+        # PROBLEMS.md P1), 2.2e-2 with cubic ones (the optimiser moves faster); collocation of
+        # degree 3: Legendre 1.9e-6, Radau 1.0e-4 (order 5 against 6). 2-10x those.
+        tol = {"legendre": 2e-5, "radau": 3e-4, "polynomial": 3e-2}.get(
+            key.split("-")[0] if "scheme" not in key else key.split("scheme")[1], 1e-2
+        )
         assert res.final_error < tol, (key, res.final_error)
         assert np.max(np.abs(res.x[-1] - [0, np.pi, 0, 0])) < tol
 
@@ -89,6 +93,7 @@ def test_rk4_error_falls_with_fourth_order(name):
     ocp = get_problem("cartpole_swingup")
     opts = {"order": 3, "segments": 10} if name == "polynomial" else {}
     errors = [resimulate(solve(ocp, name, N=50, substeps=m, **opts)).final_error for m in (1, 2)]
+    # fourth order predicts a factor 16: measured 26 (held) and 18 (cubic)
     assert errors[1] < errors[0] / 10, errors
 
 
@@ -127,6 +132,8 @@ def test_a_solution_of_another_backend_warm_starts_any_backend(cartpole_solution
         key = backend_id((name, opts))
         warm = solve(ocp, name, N=50, guess=start, **opts)
         assert warm.success
+        # the same optimum from another start: measured 7e-16; Ipopt's tolerance (1e-8)
+        # bounds how far the iterates may land apart on another platform
         assert warm.objective == pytest.approx(cartpole_solutions[key].objective, rel=1e-8)
         assert warm.iterations < cartpole_solutions[key].iterations
 
@@ -268,8 +275,8 @@ SHIFT_BACKENDS = [
     ("collocation", {"degree": 3, "scheme": "legendre"}),
     ("collocation", {"degree": 3, "scheme": "radau"}),
     ("piecewise_constant", {"segments": 20, "substeps": 10}),
-    ("polynomial", {"order": 3, "segments": 20, "substeps": 10}),
-    ("polynomial", {"order": 3, "segments": 10, "substeps": 10}),
+    ("polynomial", {"order": 3, "segments": 20, "substeps": 2}),
+    ("polynomial", {"order": 3, "segments": 10, "substeps": 2}),
     ("polynomial", {"order": 2, "segments": 20, "basis": "chebyshev", "shooting": "multiple"}),
 ]
 #: intervals growing linearly from 1 to 2 (in relative length)
@@ -347,7 +354,10 @@ def test_the_shifted_solution_is_the_next_steps_optimum_where_the_horizons_overl
 
     shifted = errors(nlp.shift_w @ a.w, nlp.shift_w @ a.lam_x, nlp.shift_g @ a.lam_g)
     unshifted = errors(a.w, a.lam_x, a.lam_g)
-    print(f"\n{backend_id(backend)} {grid}: shifted {shifted}, unshifted {unshifted}")
+    print(
+        f"\n{backend_id(backend)} {grid}: x, u, lam_x, lam_g shifted",
+        *(f"{e:.1e}" for e in shifted),
+    )
     polynomial = opts.get("order", 0) > 0 or opts.get("segments", SHIFT_N) < SHIFT_N
     if grid == "uniform" and not polynomial:
         # exact: measured at most 1.0e-8 (Radau's lam_g), 5e-13 to 3e-10 for the states; 10x
@@ -362,3 +372,48 @@ def test_the_shifted_solution_is_the_next_steps_optimum_where_the_horizons_overl
     assert all(e < t for e, t in zip(shifted, tol, strict=True)), (shifted, tol)
     # and the shift does its job: the states 10x closer than unshifted (measured 0.052 worst)
     assert shifted[0] < 0.1 * unshifted[0]
+
+
+def test_replace_keeps_every_other_option():
+    from nmpc.transcription import Collocation, MultipleShooting
+
+    col = Collocation(N=7, degree=2, scheme="radau").replace(path_at_collocation_points=True)
+    assert (col.N, col.degree, col.scheme, col.path_at_collocation_points) == (7, 2, "radau", True)
+    ms = MultipleShooting(grid=[0.0, 0.2, 1.0], substeps=3).replace(integrator="midpoint")
+    assert (ms.N, list(ms.grid), ms.substeps, ms.integrator) == (2, [0.0, 0.2, 1.0], 3, "midpoint")
+    assert MultipleShooting(grid=[0.0, 0.2, 1.0]).replace(N=4).N == 4  # N drops the grid
+
+
+def test_a_second_backend_under_a_taken_name_is_refused():
+    from nmpc.transcription import MultipleShooting
+    from nmpc.transcription.base import METHODS, register
+
+    with pytest.raises(ValueError, match="'multiple_shooting' is already registered"):
+        register("multiple_shooting")(type("Other", (MultipleShooting,), {}))
+    assert register("multiple_shooting")(MultipleShooting) is MultipleShooting  # idempotent
+    assert METHODS["multiple_shooting"] is MultipleShooting
+
+
+@pytest.mark.parametrize("backend", BACKENDS, ids=backend_id)
+def test_the_declared_guesses_start_the_nlp_and_a_free_final_time_shifts_to_itself(backend):
+    """The unscaled starting point holds the declared control and final-time guesses (the
+    NLP sees v / scale); the warm-start shift keeps a free final time T."""
+    from nmpc.ocp import OCP
+
+    ocp = OCP("guesses")
+    x = ocp.state("x", 2)
+    u = ocp.control("u", lb=-1, ub=1, scale=0.5, guess=0.3)
+    ocp.dynamics([x[1], u])
+    ocp.initial_state([1.0, 0.0])
+    ocp.final_state([0.0, 0.0])
+    ocp.minimize_time(lb=0.5, ub=5.0, guess=3.0)
+    name, opts = backend
+    opts = {**opts, "segments": 10} if "segments" in opts else opts
+    nlp = get_method(name, N=10, **opts).transcribe(ocp)
+    T = nlp.T_index
+    assert nlp.w0[T] * nlp.T_scale == 3.0
+    # held controls, or Bernstein coefficients (all equal to u give u)
+    u_slots = np.concatenate([s.index for s in nlp.w_slots if s.kind in ("u", "coef")])
+    assert np.allclose(nlp.w0[u_slots] * 0.5, 0.3, rtol=0, atol=1e-15)
+    w = np.arange(nlp.nw, dtype=float)
+    assert (nlp.shift_w @ w)[T] == w[T]
