@@ -78,9 +78,9 @@ def test_cartpole_all_backends_converge_and_agree(cartpole_solutions):
 def test_cartpole_resimulation_reaches_the_same_final_state(cartpole_solutions):
     for key, sol in cartpole_solutions.items():
         res = resimulate(sol)
-        # RK4 with one step of 0.04 s: measured 5.0e-3 with held controls (benchmarks/
-        # PROBLEMS.md P1), 2.2e-2 with cubic ones (the optimiser moves faster); collocation of
-        # degree 3: Legendre 1.9e-6, Radau 1.0e-4 (order 5 against 6). 2-10x those.
+        # RK4 with one step of 0.04 s: measured 5.0e-3 with held controls (as in
+        # benchmarks/PROBLEMS.md P1), 2.2e-2 with cubic ones (the optimiser moves faster);
+        # collocation of degree 3: Legendre 1.9e-6, Radau 1.0e-4 (order 5 against 6); 2-10x.
         tol = {"legendre": 2e-5, "radau": 3e-4, "polynomial": 3e-2}.get(
             key.split("-")[0] if "scheme" not in key else key.split("scheme")[1], 1e-2
         )
