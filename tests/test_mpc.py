@@ -108,16 +108,25 @@ def test_warm_start_halves_the_median_iterations():
     assert medians[True] * 2 <= medians[False]
 
 
-def test_p3_closed_loop_cost_matches_the_reference():
-    # benchmarks/PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
-    ocp = get_problem("car_circle")
+def problems_closed_loop(name: str, steps: int):
+    """benchmarks/PROBLEMS.md's closed loop of P2 or P3: multiple shooting, N = 20, dt = 0.05,
+    the plant RK4 with 10 substeps from rest at the origin; the trace (with the reference)
+    and J_cl = sum_i (x_i - xr_i)' Q (x_i - xr_i) + (u_i - ur)' R (u_i - ur)."""
+    ocp = get_problem(name)
     m = ocp.meta
+    ref = m.get("xr", lambda t: np.tile(m["xref"], (len(t), 1)))
     ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
     plant = ModelPlant(ocp, integrator="rk4", substeps=10)
-    plant.reset(np.zeros(4))
-    tr = closed_loop(ctrl, plant, steps=200, reference=m["xr"])
-    dx, du = tr.x[:-1] - m["xr"](tr.t[:-1]), tr.u - m["ur"]
+    plant.reset(np.zeros(ref(np.zeros(1)).shape[1]))
+    tr = closed_loop(ctrl, plant, steps=steps, reference=ref)
+    dx, du = tr.x[:-1] - tr.ref[:-1], tr.u - m.get("ur", m.get("uref"))
     J = np.einsum("ki,ij,kj->", dx, m["Q"], dx) + np.einsum("ki,ij,kj->", du, m["R"], du)
+    return tr, m, J
+
+
+def test_p3_closed_loop_cost_matches_the_reference():
+    # benchmarks/PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
+    tr, m, J = problems_closed_loop("car_circle", 200)
     assert J == pytest.approx(607.876, abs=1e-3)  # measured 8.8e-5 off: the reference's rounding
     # benchmarks/PROBLEMS.md's check asks 0.1 m and 0.05 m; measured 1.2e-6 m, 4.1e-7 m; 10x
     late = tr.t >= 5.0
@@ -280,15 +289,8 @@ def test_ilqr_and_multiple_shooting_agree_on_a_time_varying_problem_from_t0():
 def test_p2_closed_loop_cost_matches_the_reference():
     # benchmarks/PROBLEMS.md P2: J_cl = 373.994 (rounded to 1e-3) from plain CasADi + Ipopt,
     # within 5 cm from t = 1.40 s, max tilt 0.43 rad
-    ocp = get_problem("quadrotor_hover")
-    m = ocp.meta
-    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
-    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
-    plant.reset(np.zeros(12))
-    tr = closed_loop(ctrl, plant, steps=100)
+    tr, m, J = problems_closed_loop("quadrotor_hover", 100)
     assert tr.success.all()
-    dx, du = tr.x[:-1] - m["xref"], tr.u - m["uref"]
-    J = np.einsum("ki,ij,kj->", dx, m["Q"], dx) + np.einsum("ki,ij,kj->", du, m["R"], du)
     assert J == pytest.approx(373.994, abs=1e-3)  # measured 373.99436: the rounding
     err = np.linalg.norm(tr.x[:, :3] - m["xref"][:3], axis=1)
     assert tr.t[np.flatnonzero(err >= 0.05)[-1] + 1] == pytest.approx(1.40)
