@@ -95,7 +95,8 @@ def test_lqr_controller_stabilises_the_quadrotor(kind, dt):
     plant = ModelPlant(ocp)
     plant.reset(np.r_[0.8, 1.2, 0.9, np.zeros(9)])
     tr = closed_loop(ctrl, plant, duration=6.0)
-    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 1e-3
+    # settled after 6 s: measured 2.0e-8 m (discrete), 3.1e-9 m (continuous)
+    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 2e-7
     assert np.all((tr.u >= 0) & (tr.u <= 0.15))
 
 

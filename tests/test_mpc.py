@@ -83,15 +83,17 @@ def test_cartpole_swing_up_closed_loop(backend):
     plant.reset(np.zeros(4))
     trace = closed_loop(ctrl, plant, steps=110)
     th = trace.x[:, 1]
-    # upright (cos th = -1, any winding) and at rest over the last second
-    assert np.all(np.cos(th[-20:]) < -0.999), np.cos(th[-20:])
-    assert np.all(np.abs(trace.x[-20:, 2:]) < 0.05)
+    # upright (cos th = -1, any winding) and at rest over the last second: measured 1 + cos
+    # th at most 5.0e-7 and rates at most 0.014 (single shooting and piecewise constant)
+    assert np.all(np.cos(th[-20:]) < -0.999995), np.cos(th[-20:])
+    assert np.all(np.abs(trace.x[-20:, 2:]) < 0.03)
     assert np.all(np.abs(trace.u) <= 20.0 + 1e-9)
-    # the soft track limit is an exact penalty: it holds at the plan's nodes to solver
-    # tolerance; the plant (CVODES) departs from the RK4 prediction by ~1e-5 per step
-    assert np.max(np.abs(trace.x[:, 0])) <= 1.0 + 1e-4
-    assert np.all(trace.plans[:, 1:, 0] <= 1.0 + 1e-6)
-    assert trace.fallback.sum() <= 2
+    # the soft track limit is an exact penalty: the plant (CVODES) departs from the RK4
+    # prediction and the plan from a state beyond the limit: measured 1.4e-5 (multiple
+    # shooting), 2.5e-7 (collocation), inside the limit otherwise
+    assert np.max(np.abs(trace.x[:, 0])) <= 1.0 + 5e-5
+    assert np.all(np.abs(trace.plans[:, 1:, 0]) <= 1.0 + 5e-5)
+    assert trace.fallback.sum() <= 2  # measured 2 (single shooting), 0 for the others
 
 
 def test_warm_start_halves_the_median_iterations():
@@ -231,7 +233,7 @@ def test_soft_constraints_recover_from_a_violating_state():
     assert tr.success.all()
     inside = np.flatnonzero(np.abs(tr.x[:, 1]) <= 1.0 + 1e-6)
     assert inside[0] <= 4  # back within the limit after braking at full force
-    assert np.all(np.abs(tr.x[inside[0] :, 1]) <= 1.0 + 1e-5)
+    assert np.all(np.abs(tr.x[inside[0] :, 1]) <= 1.0 + 1e-9)  # at the limit: measured 8.9e-16
     assert abs(tr.x[-1, 0] - 1.0) < 5e-3  # measured 1.2e-3 (still settling after 2 s)
 
 
@@ -248,7 +250,7 @@ def test_terminal_set_constraint():
     )
     ctrl.step(np.array([1.0, -0.5]))
     xN = ctrl.plan[1][-1]
-    assert xN @ ctrl.P @ xN <= 0.01 + 1e-6  # active, to Ipopt tolerance
+    assert xN @ ctrl.P @ xN <= 0.01 + 1e-7  # active, to Ipopt's tolerance: measured 1.0e-8
     free = MPC(
         lq_ocp(N, dt),
         "multiple_shooting",

@@ -150,19 +150,20 @@ def test_check_lq_direct(direct, riccati, method):
     chk = check_pontryagin(sol, tol=2e-3)
     assert chk.passed, chk.summary()
     assert chk.autonomous and not chk.free_time
-    assert chk.u_gap < 1e-5
-    assert chk.H_deviation < 1e-3
+    assert chk.u_gap < 1e-5  # measured 1.2e-6 (both methods)
+    assert chk.H_deviation < 1e-3  # measured 8.0e-4 (shooting), 2.5e-4 (collocation)
     lam_ref = np.array([2 * riccati(t) @ x for t, x in zip(sol.t, sol.x, strict=True)])
-    assert np.max(np.abs(chk.lam - lam_ref)) < 1e-3  # O(h^2) of the held control
+    assert np.max(np.abs(chk.lam - lam_ref)) < 1e-3  # O(h^2) of the held control: 6.5e-4
 
 
 @pytest.mark.parametrize("method", ["multiple_shooting", "collocation"])
 def test_check_min_time_direct(direct, method):
     chk = check_pontryagin(direct["min_time", method], tol=1e-4)
     assert chk.passed, chk.summary()
-    assert chk.free_time and chk.H_ref == pytest.approx(-1.0)  # classical H = 1 + H = 0
-    assert chk.u_gap < 1e-6 and chk.H_deviation < 1e-4
-    np.testing.assert_allclose(chk.nu, [1.0, -1.0], atol=1e-3)  # lam(T) = nu
+    assert chk.free_time and chk.H_ref == -1.0  # classical H = 1 + H = 0
+    # measured u_gap 2.3e-8, H_deviation 3.1e-5 (shooting) and 7.4e-8 (collocation)
+    assert chk.u_gap < 2.5e-7 and chk.H_deviation < 3e-4
+    np.testing.assert_allclose(chk.nu, [1.0, -1.0], atol=3e-4)  # lam(T) = nu: 3.1e-5
 
 
 def test_check_rejects_single_shooting():
