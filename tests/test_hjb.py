@@ -76,7 +76,7 @@ def test_lq_value_matches_riccati(lq, riccati, t):
 
 
 def test_lq_history_and_policy(lq, riccati):
-    assert lq.times[-1] == pytest.approx(T) and lq.history.shape == (21, LQ_GRID.size)
+    assert lq.times[-1] == pytest.approx(T, abs=1e-12) and lq.history.shape == (21, LQ_GRID.size)
     np.testing.assert_allclose(lq.history[-1], S * LQ_GRID**2)
     x = np.linspace(-1.0, 1.0, 9)
     p = riccati(0.0)[0]
@@ -93,8 +93,8 @@ def test_min_time_value_double_integrator(min_time):
     assert min_time.converged and min_time.values.shape == (121, 121)
     # Exact minimum time to the origin: 2 from (+-1, 0), |x2| = 1 on the switching curve.
     # The target box saves about R_TARGET; the grid error is O(dx + dt) ~ 0.05.
-    assert min_time.value([1.0, 0.0]) == pytest.approx(2.0, abs=0.1)
-    assert min_time.value([-1.0, 0.0]) == pytest.approx(2.0, abs=0.1)
+    assert min_time.value([1.0, 0.0]) == pytest.approx(2.0, abs=0.05)  # measured 0.022
+    assert min_time.value([-1.0, 0.0]) == pytest.approx(2.0, abs=0.05)
     # measured 2.2e-2 at (+-1, 0) and 3.7e-3 here
     assert min_time.value([0.5, -1.0]) == pytest.approx(1.0, abs=0.03)
     assert min_time.value([-0.5, 1.0]) == pytest.approx(1.0, abs=0.03)
@@ -127,8 +127,8 @@ def test_min_time_feedback_stabilises_double_integrator(min_time):
         x = rk4_step(x, min_time.policy(x), h)
         norms.append(np.linalg.norm(x))
     k_reach = next(k for k, n in enumerate(norms) if n < 0.1)
-    assert (k_reach + 1) * h <= 2.1  # the optimal time to the origin is 2 s
-    assert max(norms[k_reach:]) < 0.15  # chattering stays in the neighbourhood
+    assert (k_reach + 1) * h <= 2.1  # the optimal time to the origin is 2 s: measured 1.88
+    assert max(norms[k_reach:]) < 0.15  # chattering stays in the neighbourhood: 0.095
 
 
 def test_casadi_dynamics_match_numpy(min_time):

@@ -188,7 +188,8 @@ def test_actuation_delay_noise_and_disturbances():
 
     noisy = [QuadrotorPlant(noise_std=0.01, rng=7) for _ in range(2)]
     assert np.array_equal(noisy[0].state, noisy[1].state)  # seeded
-    assert 0 < np.max(np.abs(noisy[0].state - noisy[0].true_state)) < 0.1
+    # 12 samples of std 0.01: measured 0.013; 5 sigma
+    assert 0 < np.max(np.abs(noisy[0].state - noisy[0].true_state)) < 0.05
 
     def hover_drift(disturbance: Disturbance) -> np.ndarray:
         quad = QuadrotorPlant(disturbance=disturbance)

@@ -235,7 +235,7 @@ def test_time_varying_tracking_from_t0_matches_the_riccati_optimum(
     name, opts = backend
     sol = solve(tv_tracking_ocp(), name, N=50, t0=TV["t0"], **opts)
     assert sol.success, sol.status
-    assert sol.t[0] == pytest.approx(TV["t0"]) and sol.t[-1] == pytest.approx(TV["t0"] + TV["T"])
+    assert sol.t[0] == TV["t0"] and sol.t[-1] == pytest.approx(TV["t0"] + TV["T"], abs=1e-12)
     err = abs(sol.objective - tv_optimum) / tv_optimum
     held = opts.get("order", 0) == 0
     if held:
