@@ -111,3 +111,26 @@ def test_finite_horizon_lqr_controller_reproduces_the_riccati_cost():
     J += tr.x[-1] @ LQ["Qf"] @ tr.x[-1]
     J_opt = LQ["x0"] @ ctrl.schedule.P[0] @ LQ["x0"]
     assert J == pytest.approx(J_opt, rel=2e-3)  # sampled at 1 kHz: measured 5.3e-4
+
+
+def test_finite_horizon_gain_between_the_samples():
+    """K(t) = R^-1 B' P(t) against scipy's Riccati sweep (rtol 1e-12): exact at the stored
+    times, linearly interpolated between them."""
+    from scipy.integrate import solve_ivp
+
+    A, B, Q, R, Qf, T = (LQ[k] for k in ("A", "B", "Q", "R", "Qf", "T"))
+    sched = finite_horizon_lqr(A, B, Q, R, Qf, T)
+    G = B @ np.linalg.solve(R, B.T)
+
+    def rhs(_, p):
+        P = p.reshape(2, 2)
+        return -(P @ A + A.T @ P - P @ G @ P + Q).ravel()
+
+    ref = solve_ivp(rhs, (T, 0.0), Qf.ravel(), rtol=1e-12, atol=1e-13, dense_output=True).sol
+
+    def error(t):
+        return np.max(np.abs(sched.gain(t) - np.linalg.solve(R, B.T) @ ref(t).reshape(2, 2)))
+
+    assert max(error(t) for t in sched.times) < 2e-9  # measured 2.0e-10
+    # O(dt^2) between the 201 samples: measured 7.6e-3 (a held gain would be 0.17 off)
+    assert max(error(t) for t in (sched.times[:-1] + sched.times[1:]) / 2) < 0.015

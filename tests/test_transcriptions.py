@@ -415,5 +415,19 @@ def test_the_declared_guesses_start_the_nlp_and_a_free_final_time_shifts_to_itse
     # held controls, or Bernstein coefficients (all equal to u give u)
     u_slots = np.concatenate([s.index for s in nlp.w_slots if s.kind in ("u", "coef")])
     assert np.allclose(nlp.w0[u_slots] * 0.5, 0.3, rtol=0, atol=1e-15)
-    w = np.arange(nlp.nw, dtype=float)
+    w = np.arange(1.0, nlp.nw + 1.0)
     assert (nlp.shift_w @ w)[T] == w[T]
+
+
+@pytest.mark.parametrize("name", ["multiple_shooting", "polynomial"])
+def test_the_dense_trajectory_of_rk_substeps_lies_on_the_flow(name):
+    """With 3 substeps the dense states sit at t_k + j h / 3 on the re-simulated flow
+    (DOP853 at rtol 1e-10) of the solution's own controls."""
+    ocp = get_problem("linear_quadratic")
+    opts = {"order": 3, "segments": 10} if name == "polynomial" else {}
+    sol = solve(ocp, name, N=30, substeps=3, **opts)
+    assert len(sol.t_fine) == 3 * 30 + 1
+    np.testing.assert_allclose(np.diff(sol.t_fine), 0.1 / 3, rtol=0, atol=1e-12)
+    res = resimulate(sol, points_per_interval=3)
+    # RK4 with substeps of 1/30 s: measured 6.6e-8 (held) and 6.9e-8 (cubic); 10x
+    np.testing.assert_allclose(sol.x_fine, res.x, rtol=0, atol=7e-7)
