@@ -141,3 +141,11 @@ def test_mpc_and_loop_misuse_is_named():
         MPC(free, "multiple_shooting", N=5, terminal_cost="lqr", target=([0.0], [0.0]))
     with pytest.raises(ValueError, match="give dt for a uniform grid"):
         MPC(ocp, "multiple_shooting", grid=[0, 0.5, 1.0], dt=0.1)
+
+
+def test_bad_grids_are_refused():
+    from nmpc.transcription import MultipleShooting
+
+    for grid in ([-0.1, 0.5, 1.0], [0.0, 0.5, 1.1], [0.0, 0.6, 0.5, 1.0], [0.0], [[0.0, 1.0]]):
+        with pytest.raises(ValueError, match="grid must increase strictly from 0 to 1"):
+            MultipleShooting(grid=grid)

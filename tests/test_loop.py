@@ -100,3 +100,36 @@ def test_a_controller_without_constraints_records_no_margins():
     plant.reset([1.0, 0.0])
     tr = closed_loop(ctrl, plant, steps=4)
     assert tr.margins.shape == (5, 0) and tr.max_violation() == 0.0
+
+
+def test_trace_summary_by_hand():
+    tr = tiny_trace()
+    tr.solve_time, tr.step_time = np.array([0.004, 0.001]), np.array([0.005, 0.003])
+    tr.iterations, tr.success = np.array([7, 3]), np.array([True, False])
+    tr.fallback, tr.margins = np.array([False, True]), np.array([[0.5, 1.0], [-0.25, 2.0]])
+    s = tr.summary()
+    # p95 of (1, 4) ms by linear interpolation: 1 + 0.95 * 3 = 3.85 ms
+    assert s["solve_time_p95"] == pytest.approx(3.85e-3, rel=1e-12)
+    assert (s["solve_time_median"], s["solve_time_max"]) == (0.0025, 0.004)
+    assert s["overhead_median"] == pytest.approx(1.5e-3, rel=1e-12)  # (1, 2) ms
+    assert (s["iterations_median"], s["failed_steps"], s["fallback_steps"]) == (5.0, 1, 1)
+    assert s["max_violation"] == 0.25
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "cvodes"])
+def test_model_plant_integrates_a_time_varying_model_from_t0(integrator):
+    """x' = A x + B u + (0, sin 2t) from t0 = 1.3 over 0.2 s against scipy's DOP853."""
+    from scipy.integrate import solve_ivp
+    from test_transcriptions import TV, tv_disturbance, tv_tracking_ocp
+
+    plant = ModelPlant(tv_tracking_ocp(), integrator=integrator, substeps=10)
+    plant.reset(TV["x0"], t0=1.3)
+    x = plant.apply(np.array([0.7]), 0.2)
+    assert plant.t == pytest.approx(1.5, abs=1e-14)
+
+    def f(t, z):
+        return TV["A"] @ z + TV["B"][:, 0] * 0.7 + tv_disturbance(t)
+
+    ref = solve_ivp(f, (1.3, 1.5), TV["x0"], method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+    # RK4 with 10 substeps of 0.02 s: measured 1.2e-9; CVODES at 1e-10: measured 9.8e-10; 10x
+    np.testing.assert_allclose(x, ref, rtol=0, atol=1.2e-8 if integrator == "rk4" else 1e-8)

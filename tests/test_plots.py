@@ -160,6 +160,7 @@ def test_plot_trace_car(tmp_path):
     assert _has_line(ax[7], tr.t[:-1], 1e3 * tr.solve_time)
     assert _has_line(ax[7], tr.t[:-1], 1e3 * tr.step_time)
     assert _has_line(ax[7], tr.t[[10]], 1e3 * tr.solve_time[[10]])
+    assert f"tracking RMSE {tr.tracking_rmse():.3g}" in plot_trace(tr)._suptitle.get_text()
     _png(tmp_path / "car.png")
     assert len(plot_trace(car_trace(margins=False)).axes) == 4 + 2 + 1
 
