@@ -431,3 +431,14 @@ def test_the_dense_trajectory_of_rk_substeps_lies_on_the_flow(name):
     res = resimulate(sol, points_per_interval=3)
     # RK4 with substeps of 1/30 s: measured 6.6e-8 (held) and 6.9e-8 (cubic); 10x
     np.testing.assert_allclose(sol.x_fine, res.x, rtol=0, atol=7e-7)
+
+
+def test_rk_fractions_by_hand():
+    """Where RK4 evaluates the right-hand side, in interval time: with 2 substeps the stages
+    sit at 0, 1/4 (twice), 1/2 and 3/4 (twice), 1; midpoint at 0, 1/2, 1."""
+    from nmpc.transcription.integrators import RungeKutta
+
+    np.testing.assert_array_equal(RungeKutta("rk4", 2).fractions(), [0, 0.25, 0.5, 0.75, 1])
+    np.testing.assert_array_equal(RungeKutta("midpoint", 1).fractions(), [0, 0.5, 1])
+    # (fractions are rounded to 12 digits, so they can serve as dictionary keys)
+    np.testing.assert_allclose(RungeKutta("euler", 3).fractions(), [0, 1 / 3, 2 / 3, 1], atol=1e-12)
