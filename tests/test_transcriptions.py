@@ -442,3 +442,23 @@ def test_rk_fractions_by_hand():
     np.testing.assert_array_equal(RungeKutta("midpoint", 1).fractions(), [0, 0.5, 1])
     # (fractions are rounded to 12 digits, so they can serve as dictionary keys)
     np.testing.assert_allclose(RungeKutta("euler", 3).fractions(), [0, 1 / 3, 2 / 3, 1], atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS, ids=backend_id)
+def test_a_path_constraint_on_the_control_holds_at_the_first_node(backend):
+    """x' = u pulled to 2 from a given x0 = 0 with u - 5 x <= 1: at t0 only the rows that
+    involve u are imposed (a measured x0 is what it is), and this one is, and active."""
+    from nmpc.ocp import OCP
+
+    ocp = OCP("first_node")
+    x = ocp.state("x")
+    u = ocp.control("u", lb=-10, ub=10)
+    ocp.dynamics(u)
+    ocp.running_cost((x - 2) ** 2 + 0.01 * u**2)
+    ocp.path_constraint(u - 5 * x, ub=1.0)
+    ocp.initial_state(0.0)
+    ocp.horizon(1.0)
+    name, opts = backend
+    sol = solve(ocp, name, N=10, **{**opts, **({"segments": 10} if "segments" in opts else {})})
+    assert sol.success
+    assert sol.control(0.0)[0] == pytest.approx(1.0, abs=2e-6)  # measured 1.9e-9, 1.8e-7 (cubic)
