@@ -59,8 +59,8 @@ def test_discrete_recursion_converges_to_the_dare():
     Ad, Bd, Qd, Rd, Sd = discretize(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], 0.1)
     K, P = discrete_lqr(Ad, Bd, Qd, Rd, Sd)
     Ks, Ps = discrete_riccati_recursion(Ad, Bd, Qd, Rd, np.zeros((2, 2)), 400, Sd)
-    np.testing.assert_allclose(Ps[0], P, atol=1e-9)
-    np.testing.assert_allclose(Ks[0], K, atol=1e-9)
+    np.testing.assert_allclose(Ps[0], P, rtol=0, atol=1e-13)  # 400 steps: measured 1.3e-14
+    np.testing.assert_allclose(Ks[0], K, rtol=0, atol=5e-14)  # measured 4.9e-15
     assert np.all(np.abs(np.linalg.eigvals(Ad - Bd @ K)) < 1)
 
 
@@ -69,8 +69,9 @@ def test_finite_horizon_riccati_matches_the_direct_method():
     sched = finite_horizon_lqr(LQ["A"], LQ["B"], LQ["Q"], LQ["R"], LQ["Qf"], LQ["T"])
     J = LQ["x0"] @ sched.P[0] @ LQ["x0"]
     sol = solve(ocp, "polynomial", N=50, order=3, segments=10)
-    assert sol.objective == pytest.approx(J, rel=1e-5)
-    # and its gain is the optimal feedback at t = 0: u*(0) = -K(0) x0
+    assert sol.objective == pytest.approx(J, rel=8e-6)  # cubic controls: measured 8.3e-7
+    # and its gain is the optimal feedback at t = 0: u*(0) = -K(0) x0 (measured 1.9e-4: the
+    # cubic's error is largest at the segment ends)
     np.testing.assert_allclose(sol.control(0.0), -sched.gain(0.0) @ LQ["x0"], atol=2e-3)
 
 
@@ -79,7 +80,8 @@ def test_linearisation_of_the_quadrotor_at_hover():
     m = ocp.meta
     lin = linearize(ocp, m["xref"], m["uref"])
     # hover: z'' = sum(df)/m, x'' = g theta, y'' = -g phi
-    assert lin.A[3, 7] == pytest.approx(9.81) and lin.A[4, 6] == pytest.approx(-9.81)
+    assert lin.A[3, 7] == pytest.approx(9.81, abs=1e-12)  # exact derivatives: measured 0
+    assert lin.A[4, 6] == pytest.approx(-9.81, abs=1e-12)
     np.testing.assert_allclose(lin.B[5], np.full(4, 1 / 0.027))
     np.testing.assert_allclose(lin.Ql, m["Q"])
     np.testing.assert_allclose(lin.Rl, m["R"])
@@ -93,7 +95,8 @@ def test_lqr_controller_stabilises_the_quadrotor(kind, dt):
     plant = ModelPlant(ocp)
     plant.reset(np.r_[0.8, 1.2, 0.9, np.zeros(9)])
     tr = closed_loop(ctrl, plant, duration=6.0)
-    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 1e-3
+    # settled after 6 s: measured 2.0e-8 m (discrete), 3.1e-9 m (continuous)
+    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 2e-7
     assert np.all((tr.u >= 0) & (tr.u <= 0.15))
 
 
@@ -107,4 +110,27 @@ def test_finite_horizon_lqr_controller_reproduces_the_riccati_cost():
     J = 0.001 * np.sum(np.einsum("ki,ij,kj->k", x, LQ["Q"], x) + LQ["R"][0, 0] * u[:, 0] ** 2)
     J += tr.x[-1] @ LQ["Qf"] @ tr.x[-1]
     J_opt = LQ["x0"] @ ctrl.schedule.P[0] @ LQ["x0"]
-    assert J == pytest.approx(J_opt, rel=2e-3)  # sampled at 1 kHz
+    assert J == pytest.approx(J_opt, rel=2e-3)  # sampled at 1 kHz: measured 5.3e-4
+
+
+def test_finite_horizon_gain_between_the_samples():
+    """K(t) = R^-1 B' P(t) against scipy's Riccati sweep (rtol 1e-12): exact at the stored
+    times, linearly interpolated between them."""
+    from scipy.integrate import solve_ivp
+
+    A, B, Q, R, Qf, T = (LQ[k] for k in ("A", "B", "Q", "R", "Qf", "T"))
+    sched = finite_horizon_lqr(A, B, Q, R, Qf, T)
+    G = B @ np.linalg.solve(R, B.T)
+
+    def rhs(_, p):
+        P = p.reshape(2, 2)
+        return -(P @ A + A.T @ P - P @ G @ P + Q).ravel()
+
+    ref = solve_ivp(rhs, (T, 0.0), Qf.ravel(), rtol=1e-12, atol=1e-13, dense_output=True).sol
+
+    def error(t):
+        return np.max(np.abs(sched.gain(t) - np.linalg.solve(R, B.T) @ ref(t).reshape(2, 2)))
+
+    assert max(error(t) for t in sched.times) < 2e-9  # measured 2.0e-10
+    # O(dt^2) between the 201 samples: measured 7.6e-3 (a held gain would be 0.17 off)
+    assert max(error(t) for t in (sched.times[:-1] + sched.times[1:]) / 2) < 0.015

@@ -55,7 +55,8 @@ def test_unconstrained_mpc_with_lqr_terminal_cost_is_the_lqr_law(backend):
     )
     for x0 in ([1.0, -0.5], [-0.3, 2.0]):
         u = ctrl.step(np.array(x0), 0.0)
-        np.testing.assert_allclose(u, -K @ np.array(x0), atol=1e-6)
+        # against expm: measured 7.0e-10 (Legendre-3), 3.8e-11 (RK4, 20 substeps); 10x
+        np.testing.assert_allclose(u, -K @ np.array(x0), rtol=0, atol=7e-9)
 
 
 def test_without_terminal_cost_a_short_horizon_is_not_lqr():
@@ -82,15 +83,17 @@ def test_cartpole_swing_up_closed_loop(backend):
     plant.reset(np.zeros(4))
     trace = closed_loop(ctrl, plant, steps=110)
     th = trace.x[:, 1]
-    # upright (cos th = -1, any winding) and at rest over the last second
-    assert np.all(np.cos(th[-20:]) < -0.999), np.cos(th[-20:])
-    assert np.all(np.abs(trace.x[-20:, 2:]) < 0.05)
+    # upright (cos th = -1, any winding) and at rest over the last second: measured 1 + cos
+    # th at most 5.0e-7 and rates at most 0.014 (single shooting and piecewise constant)
+    assert np.all(np.cos(th[-20:]) < -0.999995), np.cos(th[-20:])
+    assert np.all(np.abs(trace.x[-20:, 2:]) < 0.03)
     assert np.all(np.abs(trace.u) <= 20.0 + 1e-9)
-    # the soft track limit is an exact penalty: it holds at the plan's nodes to solver
-    # tolerance; the plant (CVODES) departs from the RK4 prediction by ~1e-5 per step
-    assert np.max(np.abs(trace.x[:, 0])) <= 1.0 + 1e-4
-    assert np.all(trace.plans[:, 1:, 0] <= 1.0 + 1e-6)
-    assert trace.fallback.sum() <= 2
+    # the soft track limit is an exact penalty: the plant (CVODES) departs from the RK4
+    # prediction and the plan from a state beyond the limit: measured 1.4e-5 (multiple
+    # shooting), 2.5e-7 (collocation), inside the limit otherwise
+    assert np.max(np.abs(trace.x[:, 0])) <= 1.0 + 5e-5
+    assert np.all(np.abs(trace.plans[:, 1:, 0]) <= 1.0 + 5e-5)
+    assert trace.fallback.sum() <= 2  # measured 2 (single shooting), 0 for the others
 
 
 def test_warm_start_halves_the_median_iterations():
@@ -107,20 +110,30 @@ def test_warm_start_halves_the_median_iterations():
     assert medians[True] * 2 <= medians[False]
 
 
-def test_p3_closed_loop_cost_matches_the_reference():
-    # benchmarks/PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
-    ocp = get_problem("car_circle")
+def problems_closed_loop(name: str, steps: int):
+    """benchmarks/PROBLEMS.md's closed loop of P2 or P3: multiple shooting, N = 20, dt = 0.05,
+    the plant RK4 with 10 substeps from rest at the origin; the trace (with the reference)
+    and J_cl = sum_i (x_i - xr_i)' Q (x_i - xr_i) + (u_i - ur)' R (u_i - ur)."""
+    ocp = get_problem(name)
     m = ocp.meta
+    ref = m.get("xr", lambda t: np.tile(m["xref"], (len(t), 1)))
     ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
     plant = ModelPlant(ocp, integrator="rk4", substeps=10)
-    plant.reset(np.zeros(4))
-    tr = closed_loop(ctrl, plant, steps=200, reference=m["xr"])
-    dx, du = tr.x[:-1] - m["xr"](tr.t[:-1]), tr.u - m["ur"]
+    plant.reset(np.zeros(ref(np.zeros(1)).shape[1]))
+    tr = closed_loop(ctrl, plant, steps=steps, reference=ref)
+    dx, du = tr.x[:-1] - tr.ref[:-1], tr.u - m.get("ur", m.get("uref"))
     J = np.einsum("ki,ij,kj->", dx, m["Q"], dx) + np.einsum("ki,ij,kj->", du, m["R"], du)
-    assert J == pytest.approx(607.876, abs=2e-3)
+    return tr, m, J
+
+
+def test_p3_closed_loop_cost_matches_the_reference():
+    # benchmarks/PROBLEMS.md P3: J_cl = 607.876 from plain CasADi + Ipopt
+    tr, m, J = problems_closed_loop("car_circle", 200)
+    assert J == pytest.approx(607.876, abs=1e-3)  # measured 8.8e-5 off: the reference's rounding
+    # benchmarks/PROBLEMS.md's check asks 0.1 m and 0.05 m; measured 1.2e-6 m, 4.1e-7 m; 10x
     late = tr.t >= 5.0
-    assert np.max(np.linalg.norm(tr.x[late, :2] - tr.ref[late, :2], axis=1)) < 0.1
-    assert np.max(np.abs(np.linalg.norm(tr.x[late, :2], axis=1) - 2.0)) < 0.05
+    assert np.max(np.linalg.norm(tr.x[late, :2] - tr.ref[late, :2], axis=1)) < 1.2e-5
+    assert np.max(np.abs(np.linalg.norm(tr.x[late, :2], axis=1) - 2.0)) < 4e-6
 
 
 def test_the_nlp_and_solver_are_built_once(monkeypatch):
@@ -153,7 +166,7 @@ def test_reference_window_is_sampled_on_the_backend_grid():
     np.testing.assert_allclose(taus, expected, atol=1e-12)
     samples = p[ctrl.nlp.param_slices["r"]].reshape(len(taus), 4)
     np.testing.assert_allclose(samples, xr(t + 0.5 * taus))
-    # the plan tracks the moving reference
+    # the plan tracks the moving reference: its end 0.045 m off, from 0.071 m at the start
     assert np.linalg.norm(ctrl.plan[1][-1, :2] - xr(t + 0.5)[:2]) < 0.7 * np.hypot(0.05, 0.05)
 
 
@@ -181,7 +194,8 @@ def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch
         np.testing.assert_allclose(
             tr.u[i], np.clip(plans[i - 1][2][1], ocp.compile().u_lb, ocp.compile().u_ub)
         )
-    assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.3)
+    # on the circle despite every third solve failing: measured 0.039 off after 30 steps
+    assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.1)
 
 
 def test_iteration_cap_counts_as_failure_and_the_loop_runs_on():
@@ -222,8 +236,8 @@ def test_soft_constraints_recover_from_a_violating_state():
     assert tr.success.all()
     inside = np.flatnonzero(np.abs(tr.x[:, 1]) <= 1.0 + 1e-6)
     assert inside[0] <= 4  # back within the limit after braking at full force
-    assert np.all(np.abs(tr.x[inside[0] :, 1]) <= 1.0 + 1e-5)
-    assert abs(tr.x[-1, 0] - 1.0) < 0.05
+    assert np.all(np.abs(tr.x[inside[0] :, 1]) <= 1.0 + 1e-9)  # at the limit: measured 8.9e-16
+    assert abs(tr.x[-1, 0] - 1.0) < 5e-3  # measured 1.2e-3 (still settling after 2 s)
 
 
 def test_terminal_set_constraint():
@@ -239,7 +253,7 @@ def test_terminal_set_constraint():
     )
     ctrl.step(np.array([1.0, -0.5]))
     xN = ctrl.plan[1][-1]
-    assert xN @ ctrl.P @ xN <= 0.01 + 1e-6  # active, to Ipopt tolerance
+    assert xN @ ctrl.P @ xN <= 0.01 + 1e-7  # active, to Ipopt's tolerance: measured 1.0e-8
     free = MPC(
         lq_ocp(N, dt),
         "multiple_shooting",
@@ -256,10 +270,39 @@ def test_ilqr_and_nlp_mpc_reach_the_same_cost():
     ocp = get_problem("car_circle")
     x0 = np.array([2.1, -0.1, np.pi / 2 + 0.1, 1.2])
     res = ILQR(ocp, N=20, dt=0.05).plan(x0)
-    sol = solve(ocp, "multiple_shooting", N=20, x0=x0)
+    sol = solve(ocp, "multiple_shooting", N=20, x0=x0, options={"tol": 1e-12})
     assert res.converged and sol.success
-    assert res.cost == pytest.approx(sol.objective, rel=1e-2)
-    np.testing.assert_allclose(res.u, sol.u, atol=1e-3)
+    # the same discrete problem: measured 2.1e-11 relative in cost, 2.5e-6 in the controls
+    # (iLQR's stop at a relative decrease of 1e-8); 10x. At tol=1e-3 they are 1.2e-6, 5.2e-4.
+    assert res.cost == pytest.approx(sol.objective, rel=2e-10)
+    np.testing.assert_allclose(res.u, sol.u, rtol=0, atol=2.5e-5)
+
+
+def test_ilqr_and_multiple_shooting_agree_on_a_time_varying_problem_from_t0():
+    """Time in the dynamics and a reference in the running and terminal costs, from t0 = 1.3:
+    iLQR's RK4 stages must sample both where multiple shooting does."""
+    from test_transcriptions import TV, tv_tracking_ocp
+
+    res = ILQR(tv_tracking_ocp(), N=50, dt=0.04).plan(TV["x0"], t0=TV["t0"])
+    sol = solve(tv_tracking_ocp(), "multiple_shooting", N=50, t0=TV["t0"], options={"tol": 1e-12})
+    assert res.converged and sol.success
+    # LQ: iLQR converges in two iterations; measured 6.4e-16 in cost, 1.0e-8 in the controls
+    assert res.cost == pytest.approx(sol.objective, rel=1e-12)
+    np.testing.assert_allclose(res.u, sol.u, rtol=0, atol=1e-7)
+
+
+def test_p2_closed_loop_cost_matches_the_reference():
+    # benchmarks/PROBLEMS.md P2: J_cl = 373.994 (rounded to 1e-3) from plain CasADi + Ipopt,
+    # within 5 cm from t = 1.40 s, max tilt 0.43 rad
+    tr, m, J = problems_closed_loop("quadrotor_hover", 100)
+    assert tr.success.all()
+    assert J == pytest.approx(373.994, abs=1e-3)  # measured 373.99436: the rounding
+    err = np.linalg.norm(tr.x[:, :3] - m["xref"][:3], axis=1)
+    assert tr.t[np.flatnonzero(err >= 0.05)[-1] + 1] == pytest.approx(1.40)
+    assert np.max(np.abs(tr.x[:, 6:8])) == pytest.approx(0.43, abs=5e-3)  # measured 0.4343
+    # the check: final position and speed within 0.02 (measured 2.6e-5 m, 7.1e-5 m/s)
+    assert err[-1] < 2e-4 and np.linalg.norm(tr.x[-1, 3:6]) < 7e-4
+    assert np.all((tr.u >= 0.0) & (tr.u <= 0.15))
 
 
 def test_ilqr_in_the_loop_with_box_constrained_controls():
@@ -270,7 +313,7 @@ def test_ilqr_in_the_loop_with_box_constrained_controls():
     plant.reset(np.zeros(12))
     tr = closed_loop(ctrl, plant, steps=60)
     assert np.all((tr.u >= -1e-12) & (tr.u <= 0.15 + 1e-12))
-    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 0.05
+    assert np.linalg.norm(tr.x[-1, :3] - m["xref"][:3]) < 5e-3  # measured 2.0e-3 (settling)
 
 
 def test_bad_input_to_the_controller():

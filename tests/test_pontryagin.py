@@ -46,9 +46,9 @@ def test_indirect_lq_matches_riccati(riccati):
     J_ref = x0 @ riccati(0.0) @ x0
     assert sol.success, sol.status
     assert hamiltonian(ocp.compile()).kind == "quadratic"
-    assert abs(sol.objective - J_ref) / J_ref < 1e-6
-    np.testing.assert_allclose(sol.lam[0], 2 * riccati(0.0) @ x0, atol=1e-7)
-    assert np.ptp(sol.H) < 1e-8  # autonomous, fixed T: H constant
+    assert abs(sol.objective - J_ref) / J_ref < 1e-7  # measured 1.2e-8
+    np.testing.assert_allclose(sol.lam[0], 2 * riccati(0.0) @ x0, rtol=0, atol=1e-9)  # 9.3e-11
+    assert np.ptp(sol.H) < 1e-10  # autonomous, fixed T: H constant; measured 1.3e-11
 
 
 def test_indirect_parametric_initial_state(riccati):
@@ -58,17 +58,18 @@ def test_indirect_parametric_initial_state(riccati):
         solve_indirect(ocp)
     x0 = np.array([0.3, 1.0])
     sol = solve_indirect(ocp, x0=x0)
-    assert abs(sol.objective - x0 @ riccati(0.0) @ x0) < 1e-6
+    assert abs(sol.objective - x0 @ riccati(0.0) @ x0) < 1e-7  # measured 1.2e-8
 
 
 def test_indirect_min_time_bang_bang():
     sol = solve_indirect(min_time_double_integrator())
     assert sol.success, sol.status
-    assert abs(sol.T - 2.0) < 1e-3
-    assert sol.switch_times.shape == (1,) and abs(sol.switch_times[0] - 1.0) < 1e-3
+    # the switching-time equations are solved to round-off: measured 2.2e-15 and 8.9e-16
+    assert abs(sol.T - 2.0) < 1e-13
+    assert sol.switch_times.shape == (1,) and abs(sol.switch_times[0] - 1.0) < 1e-13
     assert np.all(sol.u[sol.t < 0.99] == -1) and np.all(sol.u[sol.t > 1.01] == 1)
-    np.testing.assert_allclose(sol.H, -1.0, atol=1e-8)  # H = -dE/dT = -1
-    np.testing.assert_allclose(sol.x[-1], 0.0, atol=1e-8)
+    np.testing.assert_allclose(sol.H, -1.0, rtol=0, atol=1e-13)  # H = -dE/dT = -1; 1.8e-15
+    np.testing.assert_allclose(sol.x[-1], 0.0, rtol=0, atol=1e-13)  # measured 2.7e-15
 
 
 def test_indirect_min_time_from_direct_guess():
@@ -80,8 +81,8 @@ def test_indirect_min_time_from_direct_guess():
     sol = solve_indirect(ocp, guess=solve(ocp, "collocation", N=20))
     root = np.sqrt(1.5)
     assert sol.success, sol.status
-    assert abs(sol.T - (1 + 2 * root)) < 1e-6
-    np.testing.assert_allclose(sol.switch_times, [1 + root], atol=1e-6)
+    assert abs(sol.T - (1 + 2 * root)) < 1e-13  # measured 3.1e-15
+    np.testing.assert_allclose(sol.switch_times, [1 + root], rtol=0, atol=1e-13)  # 4.4e-16
 
 
 def test_indirect_fixed_time_bang_bang_partial_endpoint():
@@ -96,10 +97,10 @@ def test_indirect_fixed_time_bang_bang_partial_endpoint():
     ocp.horizon(2.0)
     sol = solve_indirect(ocp)
     assert sol.success, sol.status
-    assert abs(sol.objective + 1.0) < 1e-9
-    np.testing.assert_allclose(sol.switch_times, [1.0], atol=1e-9)
+    assert abs(sol.objective + 1.0) < 1e-13  # measured 8.9e-16
+    np.testing.assert_allclose(sol.switch_times, [1.0], rtol=0, atol=1e-13)  # measured 0
     # lam(T) = dE/dx + nu de/dx = (1, nu)
-    np.testing.assert_allclose(sol.lam[-1], [1.0, sol.nu[0]], atol=1e-9)
+    np.testing.assert_allclose(sol.lam[-1], [1.0, sol.nu[0]], rtol=0, atol=1e-13)  # 0
 
 
 def _quartic() -> OCP:
@@ -139,6 +140,7 @@ def test_indirect_newton_and_clipped_match_collocation(make, kind):
     sol = solve_indirect(make())
     ref = solve(make(), "collocation", N=100)
     assert sol.success, sol.status
+    # collocation at N = 100 is O(h^2) from the optimum: measured 2.2e-5 (bounded LQ)
     assert abs(sol.objective - ref.objective) / ref.objective < 5e-5
     if kind == "quadratic":  # the bound is active at the start
         assert np.isclose(sol.u.min(), -0.5) and np.isclose(sol.u.max(), 0.5)
@@ -150,19 +152,20 @@ def test_check_lq_direct(direct, riccati, method):
     chk = check_pontryagin(sol, tol=2e-3)
     assert chk.passed, chk.summary()
     assert chk.autonomous and not chk.free_time
-    assert chk.u_gap < 1e-5
-    assert chk.H_deviation < 1e-3
+    assert chk.u_gap < 1e-5  # measured 1.2e-6 (both methods)
+    assert chk.H_deviation < 1e-3  # measured 8.0e-4 (shooting), 2.5e-4 (collocation)
     lam_ref = np.array([2 * riccati(t) @ x for t, x in zip(sol.t, sol.x, strict=True)])
-    assert np.max(np.abs(chk.lam - lam_ref)) < 1e-3  # O(h^2) of the held control
+    assert np.max(np.abs(chk.lam - lam_ref)) < 1e-3  # O(h^2) of the held control: 6.5e-4
 
 
 @pytest.mark.parametrize("method", ["multiple_shooting", "collocation"])
 def test_check_min_time_direct(direct, method):
     chk = check_pontryagin(direct["min_time", method], tol=1e-4)
     assert chk.passed, chk.summary()
-    assert chk.free_time and chk.H_ref == pytest.approx(-1.0)  # classical H = 1 + H = 0
-    assert chk.u_gap < 1e-6 and chk.H_deviation < 1e-4
-    np.testing.assert_allclose(chk.nu, [1.0, -1.0], atol=1e-3)  # lam(T) = nu
+    assert chk.free_time and chk.H_ref == -1.0  # classical H = 1 + H = 0
+    # measured u_gap 2.3e-8, H_deviation 3.1e-5 (shooting) and 7.4e-8 (collocation)
+    assert chk.u_gap < 2.5e-7 and chk.H_deviation < 3e-4
+    np.testing.assert_allclose(chk.nu, [1.0, -1.0], atol=3e-4)  # lam(T) = nu: 3.1e-5
 
 
 def test_check_rejects_single_shooting():
