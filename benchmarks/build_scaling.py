@@ -7,11 +7,12 @@ single-shooting family is MX: one call of the interval's SX function per interva
 'expand' column builds the same NLP with nlpsol's expand=True (the whole chain as one SX
 graph, as before), which pays at small N (faster evaluations) but builds a dense exact
 Hessian whose cost grows as N^2. Target: single shooting at N = 200 under 5 s and 1 GB.
-Run ``python -m nmpc.benchmarks.build_scaling [N ...]``.
+Run 'python -m nmpc.benchmarks.build_scaling [N ...]'.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -55,8 +56,28 @@ def measure(method: str, N: int, expand: bool = False, options: dict | None = No
     return json.loads(out.strip().splitlines()[-1])
 
 
+def _interval_count(text: str) -> int:
+    """An N argument: a positive integer."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"N must be a positive integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"N must be a positive integer, got {n}")
+    return n
+
+
 def main(argv: list[str] | None = None) -> None:
-    Ns = [int(a) for a in (argv if argv is not None else sys.argv[1:])] or list(NS)
+    parser = argparse.ArgumentParser(
+        prog="python -m nmpc.benchmarks.build_scaling",
+        description="Build time and peak memory of the single-shooting family against N "
+        "(the cart-pole, RK4 with 4 substeps, Ipopt built), each case in its own subprocess.",
+        epilog="example: python -m nmpc.benchmarks.build_scaling 50 200",
+    )
+    parser.add_argument(
+        "N", nargs="*", type=_interval_count, help=f"numbers of intervals (default {NS})"
+    )
+    Ns = parser.parse_args(argv).N or list(NS)
     print(f"{'method':>20} {'N':>5} {'build [s]':>10} {'peak [MB]':>10} {'expand [s]':>11}")
     for method, options in CASES:
         for N in Ns:
