@@ -1,4 +1,4 @@
-"""The ``nmpc`` command line: solve library problems, run MuJoCo closed loops, benchmark methods.
+"""The nmpc command line: solve library problems, run MuJoCo closed loops, benchmark methods.
 
 One set of conventions across the subcommands:
 
@@ -10,7 +10,7 @@ One set of conventions across the subcommands:
     --plot FILE           a figure;  --out FILE  the run's data;  --video FILE  a video (sim)
     -v, --verbose         solver output;  -q, --quiet  no progress bar
 
-Old spellings (``--horizon``, ``--N``, ``--methods``, ``--trace``, ``--no-progress`` ...) still
+Old spellings (--horizon, --N, --methods, --trace, --no-progress ...) still
 work for one release and print a deprecation warning.
 """
 

@@ -107,6 +107,15 @@ def test_every_help_states_the_purpose_and_an_example(command, capsys):
     assert "``" not in text
 
 
+def test_the_top_level_help_has_no_markup(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "solve" in text and "sim" in text and "bench" in text
+    assert "`" not in text
+
+
 def _parse(argv):
     from nmpc.cli import build_parser
 
