@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
+from ..transcription.interrupt import Interrupted, interruptible, pending
+from ..transcription.interrupt import check as check_interrupt
+from ..transcription.outputs import output_path
 from .controller import Controller
 from .estimation import Estimator
 from .plant import Plant
-from .trace import Trace
+from .trace import TRACE_FORMATS, Trace
+
+_STATS = ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
 
 
 def closed_loop(
@@ -24,13 +30,15 @@ def closed_loop(
     callback: Callable[[int, Controller], None] | None = None,
     estimator: Estimator | None = None,
     failure: Callable[[Plant], str | None] | None = None,
+    save: str | Path | None = None,
 ) -> Trace:
     """Run ``controller`` against ``plant`` from the plant's current state.
 
     ``dt`` is the control period (default the controller's interval); the run lasts
-    ``steps`` periods or ``duration`` seconds. ``reference(t)`` (vectorised, (len(t), nx))
-    is recorded in the trace for tracking errors. ``callback(i, controller)`` is called after
-    step i has been applied to the plant (for rendering: ``controller.last`` holds its plan).
+    ``steps`` periods or ``duration`` seconds. ``reference(t)`` (vectorised, (len(t), nr))
+    is evaluated at each sample as the run reaches it and recorded in the trace for tracking
+    errors. ``callback(i, controller)`` is called after step i has been applied to the plant
+    (for rendering: ``controller.last`` holds its plan).
 
     With an 'estimator' (reset by the caller), each step measures y = h(x) at the plant's
     measured state, updates the estimate with the command that acted over the last period
@@ -39,7 +47,16 @@ def closed_loop(
     returns a message when the run must stop (a crash); with it given, the run also stops when
     the plant raises a RuntimeError (a diverged simulation). The trace then ends there and
     'trace.failure' says what happened.
+
+    No run loses its results: an exception raised anywhere in the loop (the controller, the
+    plant, the estimator, 'reference', 'callback') carries the trace of the steps that
+    finished as 'err.trace', its 'failure' naming the exception, and values of the last
+    sample that were not reached are NaN. Ctrl-C inside a solve or an integration raises
+    'KeyboardInterrupt' ('Interrupted'), not a failed step or a CVODES error. 'save' (a .npz or
+    .csv path, checked before the first step) writes the trace when the run ends, normally
+    or by an exception.
     """
+    save_path = None if save is None else output_path(save, "save", TRACE_FORMATS)
     dt = float(controller.dt if dt is None else dt)
     if controller.shifts_by_interval and abs(dt - controller.dt) > 1e-9 * max(1.0, dt):
         raise ValueError(
@@ -62,100 +79,154 @@ def closed_loop(
         steps = int(round(duration / dt))
     if steps < 1:
         raise ValueError(f"closed_loop needs at least one step, got {steps}")
-    x, t = plant.state, plant.t
-    ts, xs, us, infos, margins = [t], [x], [], [], []
-    truth = [plant.true_state]
-    stats = {
-        k: []
-        for k in ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
-    }
-    estimates, est_time = [], []
-    acted = None
-    failed = ""
-
-    def estimate(x: np.ndarray, t: float) -> tuple[np.ndarray, dict | None]:
-        start = time.perf_counter()
-        z, P = estimator.update(estimator.model.output(x), acted, t)
-        est_time.append(time.perf_counter() - start)
-        estimates.append((z, np.sqrt(np.maximum(np.diag(P), 0.0))))
-        return estimator.model.state(z), estimator.model.parameters(z) or None
-
-    bar = _progress(steps) if progress else None
-    for i in range(steps):
-        xc, params = (x, None) if estimator is None else estimate(x, t)
-        start = time.perf_counter()
-        u = controller.step(xc, t) if params is None else controller.step(xc, t, params=params)
-        elapsed = time.perf_counter() - start
-        info = controller.last
-        margins.append(controller.margins(x, u, t))
-        for key, val in (
-            ("solve_time", info.solve_time),
-            ("step_time", elapsed),
-            ("iterations", info.iterations),
-            ("success", info.success),
-            ("fallback", info.fallback),
-            ("status", info.status),
-            ("cost", info.cost),
-        ):
-            stats[key].append(val)
-        if info.plan is not None:
-            infos.append(info)
-        us.append(u)
-        acted = controller.acting(u, t, dt)
+    run = _Run(controller, plant)
+    with interruptible():
         try:
-            x, t = plant.apply(u, dt), plant.t
-        except RuntimeError as err:
-            if failure is None:
-                raise
-            failed = f"diverged at t = {t:.2f} s: {err}"
-            x, t = plant.state, t + dt
-        ts.append(t)
-        xs.append(x)
-        truth.append(plant.true_state)
-        if bar is not None:
-            bar[0].update(bar[1], advance=1)
-        if callback is not None:
-            callback(i, controller)
-        failed = failed or (failure(plant) if failure is not None else None) or ""
-        if failed:
-            break
-    if bar is not None:
-        bar[0].stop()
-    if estimator is not None:
-        estimate(x, t)
-    margins.append(controller.margins(x, us[-1], t))
-    tarr = np.array(ts)
-    done = len(us)
-    plans = [info.plan_x for info in infos]  # computed now, outside the timed steps
-    plan_ts = [info.plan_t for info in infos]
-    trace = Trace(
-        t=tarr,
-        x=np.array(xs),
-        u=np.array(us),
-        ref=None if reference is None else np.asarray(reference(tarr), float),
-        plans=np.array(plans) if len(plans) == done else None,
-        plan_t=np.array(plan_ts) if len(plans) == done else None,
-        solve_time=np.array(stats["solve_time"]),
-        step_time=np.array(stats["step_time"]),
-        iterations=np.array(stats["iterations"], dtype=int),
-        success=np.array(stats["success"], dtype=bool),
-        fallback=np.array(stats["fallback"], dtype=bool),
-        status=[str(s) for s in stats["status"]],
-        cost=np.array(stats["cost"], dtype=float),
-        margins=np.array(margins)
-        if margins and all(m.size == margins[0].size for m in margins)
-        else None,
-        state_names=list(getattr(getattr(controller, "prob", None), "state_names", [])),
-        control_names=list(getattr(getattr(controller, "prob", None), "control_names", [])),
-        u_lb=getattr(getattr(controller, "prob", None), "u_lb", None),
-        u_ub=getattr(getattr(controller, "prob", None), "u_ub", None),
-        x_true=np.array(truth),
-        x_hat=np.array([z for z, _ in estimates]) if estimates else None,
-        x_std=np.array([s for _, s in estimates]) if estimates else None,
-        estimate_time=np.array(est_time) if estimates else None,
-        failure=failed,
-    )
+            run.loop(steps, dt, reference, progress, callback, estimator, failure)
+        except BaseException as err:
+            signum = pending()
+            trace = run.trace(f"{type(err).__name__}: {err}".rstrip(": "))
+            if signum is not None and not isinstance(err, KeyboardInterrupt):
+                interrupted = Interrupted(signum)  # the solver or CVODES turned it into this
+                interrupted.trace = trace
+                _save(trace, save_path)
+                raise interrupted from err
+            err.trace = trace
+            _save(trace, save_path)
+            raise
+    trace = run.trace(run.failed)
+    _save(trace, save_path)
     return trace
+
+
+def _save(trace: Trace, path: Path | None) -> None:
+    if path is not None:
+        trace.save(path)
+
+
+class _Run:
+    """What a closed loop has recorded so far; a step's entries are added once it finished."""
+
+    def __init__(self, controller: Controller, plant: Plant) -> None:
+        self.controller = controller
+        self.ts, self.xs, self.truth = [plant.t], [plant.state], [plant.true_state]
+        self.plant = plant
+        self.us: list[np.ndarray] = []
+        self.infos: list = []
+        self.margins: list[np.ndarray] = []
+        self.stats: dict[str, list] = {k: [] for k in _STATS}
+        self.refs: list[np.ndarray] = []
+        self.estimates: list[tuple[np.ndarray, np.ndarray]] = []
+        self.est_time: list[float] = []
+        self.failed = ""
+
+    def loop(self, steps, dt, reference, progress, callback, estimator, failure) -> None:
+        controller, plant = self.controller, self.plant
+        x, t = self.xs[0], self.ts[0]
+        acted = None
+
+        def estimate(x: np.ndarray, t: float) -> tuple[np.ndarray, dict | None]:
+            start = time.perf_counter()
+            z, P = estimator.update(estimator.model.output(x), acted, t)
+            self.est_time.append(time.perf_counter() - start)
+            self.estimates.append((z, np.sqrt(np.maximum(np.diag(P), 0.0))))
+            return estimator.model.state(z), estimator.model.parameters(z) or None
+
+        def record_reference(t: float) -> None:
+            if reference is not None:
+                r = np.atleast_2d(np.asarray(reference(np.array([t])), dtype=float))
+                self.refs.append(r[0])
+
+        bar = _progress(steps) if progress else None
+        try:
+            for i in range(steps):
+                record_reference(t)
+                xc, params = (x, None) if estimator is None else estimate(x, t)
+                start = time.perf_counter()
+                if params is None:
+                    u = controller.step(xc, t)
+                else:
+                    u = controller.step(xc, t, params=params)
+                elapsed = time.perf_counter() - start
+                check_interrupt()  # a solver that turned Ctrl-C into a failed step
+                info = controller.last
+                margin = controller.margins(x, u, t)
+                acted = controller.acting(u, t, dt)
+                try:
+                    x, t = plant.apply(u, dt), plant.t
+                except RuntimeError as err:
+                    check_interrupt()  # CVODES turns Ctrl-C into a RuntimeError
+                    if failure is None:
+                        raise
+                    self.failed = f"diverged at t = {t:.2f} s: {err}"
+                    x, t = plant.state, t + dt
+                row = (info.solve_time, elapsed, info.iterations, info.success, info.fallback)
+                for key, val in zip(_STATS, (*row, info.status, info.cost), strict=True):
+                    self.stats[key].append(val)
+                if info.plan is not None:
+                    self.infos.append(info)
+                self.us.append(u)
+                self.margins.append(margin)
+                self.ts.append(t)
+                self.xs.append(x)
+                self.truth.append(plant.true_state)
+                if bar is not None:
+                    bar[0].update(bar[1], advance=1)
+                if callback is not None:
+                    callback(i, controller)
+                self.failed = self.failed or (failure(plant) if failure is not None else None) or ""
+                if self.failed:
+                    break
+        finally:
+            if bar is not None:
+                bar[0].stop()
+        record_reference(t)
+        if estimator is not None:
+            estimate(x, t)
+        self.margins.append(controller.margins(x, self.us[-1], t))
+
+    def trace(self, failed: str) -> Trace:
+        """The trace of the finished steps; rows of the last sample not reached are NaN."""
+        done = len(self.us)
+        n = done + 1
+        plans = [info.plan_x for info in self.infos]  # computed now, outside the timed steps
+        plan_ts = [info.plan_t for info in self.infos]
+        prob = getattr(self.controller, "prob", None)
+        same = len({m.size for m in self.margins}) <= 1
+        return Trace(
+            t=np.array(self.ts),
+            x=np.array(self.xs),
+            u=np.array(self.us, dtype=float).reshape(done, self.controller.nu),
+            ref=_rows(self.refs, n),
+            plans=np.array(plans) if len(plans) == done > 0 else None,
+            plan_t=np.array(plan_ts) if len(plans) == done > 0 else None,
+            solve_time=np.array(self.stats["solve_time"], dtype=float),
+            step_time=np.array(self.stats["step_time"], dtype=float),
+            iterations=np.array(self.stats["iterations"], dtype=int),
+            success=np.array(self.stats["success"], dtype=bool),
+            fallback=np.array(self.stats["fallback"], dtype=bool),
+            status=[str(s) for s in self.stats["status"]],
+            cost=np.array(self.stats["cost"], dtype=float),
+            margins=_rows(self.margins, n) if same else None,
+            state_names=list(getattr(prob, "state_names", [])),
+            control_names=list(getattr(prob, "control_names", [])),
+            u_lb=getattr(prob, "u_lb", None),
+            u_ub=getattr(prob, "u_ub", None),
+            x_true=np.array(self.truth),
+            x_hat=_rows([z for z, _ in self.estimates], n),
+            x_std=_rows([s for _, s in self.estimates], n),
+            estimate_time=_rows(self.est_time, n),
+            failure=failed,
+        )
+
+
+def _rows(values: list, n: int) -> np.ndarray | None:
+    """The first n entries as an array, padded with NaN to n (None if there are none)."""
+    if not values:
+        return None
+    a = np.array(values[:n], dtype=float)
+    pad = np.full((n - len(a), *a.shape[1:]), np.nan)
+    return np.concatenate([a, pad]) if len(pad) else a
 
 
 def _progress(total: int):

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ..transcription.outputs import output_path, write_atomic
 
 
 class Summary(dict):
@@ -154,43 +157,35 @@ class Trace:
         return text + "\n" + _aligned([("tracking", f"RMSE {rmse:.3g} over states 0..{nr - 1}")])
 
     def save(self, path: str | Path) -> None:
-        """Save to .npz (everything) or .csv (t, x, u, per-step statistics)."""
-        path = Path(path)
-        if path.suffix == ".csv":
-            with path.open("w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(
-                    [
-                        "t",
-                        *self.state_names,
-                        *self.control_names,
-                        "solve_time",
-                        "iterations",
-                        "success",
-                        "fallback",
-                        "status",
-                    ]
-                )
-                for i in range(len(self.t)):
-                    row = [self.t[i], *self.x[i]]
-                    if i < self.steps:
-                        row += [
-                            *self.u[i],
-                            self.solve_time[i],
-                            self.iterations[i],
-                            int(self.success[i]),
-                            int(self.fallback[i]),
-                            self.status[i],
-                        ]
-                    w.writerow(row)
+        """Write every field to 'path': '.npz' (NumPy arrays) or '.csv' (one row per sample,
+        see 'write_csv'); the suffix picks the format, any other is a ValueError. A missing
+        directory is created; the file is written whole (temporary file and rename)."""
+        path = output_path(path, "path", TRACE_FORMATS)
+        if path.suffix.lower() == ".csv":
+            write_atomic(path, lambda tmp: write_csv(self, tmp))
             return
         arrays = {k: v for k, v in self.__dict__.items() if v is not None}
-        arrays["status"] = np.array(self.status)
-        np.savez_compressed(path, **arrays)
+        arrays["status"] = np.array(self.status, dtype=str)
+        for k in ("state_names", "control_names"):
+            arrays[k] = np.array(arrays[k], dtype=str)
+
+        def write(tmp: Path) -> None:
+            with tmp.open("wb") as fh:
+                np.savez_compressed(fh, **arrays)
+
+        write_atomic(path, write)
 
     @classmethod
     def load(cls, path: str | Path) -> Trace:
-        """Load a trace saved as .npz."""
+        """Read a trace that 'save' wrote, as .npz or .csv."""
+        path = Path(path)
+        if path.suffix.lower() not in TRACE_FORMATS:
+            raise ValueError(
+                f"path must end in one of {TRACE_FORMATS} (the suffix picks the format), "
+                f"got {str(path)!r}"
+            )
+        if path.suffix.lower() == ".csv":
+            return cls(**read_csv(path))
         with np.load(path, allow_pickle=False) as data:
             kw = {k: data[k] for k in data.files}
         kw["status"] = [str(s) for s in kw["status"]]
@@ -198,6 +193,116 @@ class Trace:
         for k in ("state_names", "control_names"):
             kw[k] = [str(s) for s in kw.get(k, [])]
         return cls(**kw)
+
+
+#: the formats of 'Trace.save' and 'Trace.load', by suffix
+TRACE_FORMATS = (".npz", ".csv")
+#: the fields with a row per sample (K + 1) and per step (K), in the CSV's column order
+SAMPLE_FIELDS = ("t", "x", "x_true", "ref", "margins", "x_hat", "x_std", "estimate_time")
+STEP_FIELDS = (
+    "u",
+    "solve_time",
+    "step_time",
+    "iterations",
+    "success",
+    "fallback",
+    "status",
+    "cost",
+    "plans",
+    "plan_t",
+)
+_CSV_MAGIC = "# nmpc trace "
+
+
+def _labels(name: str, shape: tuple[int, ...], names: list[str]) -> list[str]:
+    """Column labels of a field whose rows have 'shape': the state or control names for x
+    and u, else name[i] (name[i][j] for the plans)."""
+    if not shape:
+        return [name]
+    if len(names) == int(np.prod(shape)):
+        return list(names)
+    return [name + "".join(f"[{i}]" for i in idx) for idx in np.ndindex(*shape)]
+
+
+def _cell(v) -> str:
+    if isinstance(v, (str, np.str_)):
+        return str(v)
+    if isinstance(v, (bool, np.bool_)):
+        return str(int(v))
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return repr(float(v))  # shortest round trip: nan, inf and -inf included
+
+
+def write_csv(trace: Trace, path: str | Path) -> None:
+    """One row per sample t_0 .. t_K: the per-sample fields, then the per-step fields (empty
+    on the last row); x and u under the state and control names, the others as field[i].
+    The first line, '# nmpc trace {...}', holds the JSON that 'read_csv' needs: the fields
+    and their row shapes, the names, the control bounds and the failure (pandas:
+    read_csv(path, skiprows=1))."""
+    n = len(trace.t)
+    names = {"x": trace.state_names, "u": trace.control_names}
+    columns, blocks, labels = [], [], []
+    for name in SAMPLE_FIELDS + STEP_FIELDS:
+        value = getattr(trace, name)
+        if value is None:
+            continue
+        rows = np.asarray(value, dtype=str if name == "status" else None)
+        shape = rows.shape[1:]
+        columns.append([name, list(shape)])
+        labels += _labels(name, shape, names.get(name, []))
+        flat = rows.reshape(len(rows), -1) if shape else rows.reshape(-1, 1)
+        blocks.append((name, flat))
+    meta = {
+        "columns": columns,
+        "state_names": list(trace.state_names),
+        "control_names": list(trace.control_names),
+        "u_lb": None if trace.u_lb is None else [float(v) for v in np.ravel(trace.u_lb)],
+        "u_ub": None if trace.u_ub is None else [float(v) for v in np.ravel(trace.u_ub)],
+        "failure": trace.failure,
+    }
+    with Path(path).open("w", newline="") as fh:
+        fh.write(_CSV_MAGIC + json.dumps(meta) + "\n")
+        w = csv.writer(fh)
+        w.writerow(labels)
+        for i in range(n):
+            row = []
+            for _, flat in blocks:
+                row += [_cell(v) for v in flat[i]] if i < len(flat) else [""] * flat.shape[1]
+            w.writerow(row)
+
+
+def read_csv(path: str | Path) -> dict:
+    """The Trace fields of a CSV that 'write_csv' wrote."""
+    with Path(path).open(newline="") as fh:
+        first = fh.readline()
+        if not first.startswith(_CSV_MAGIC):
+            raise ValueError(f"{str(path)!r} is not a trace CSV written by Trace.save")
+        meta = json.loads(first[len(_CSV_MAGIC) :])
+        rows = list(csv.reader(fh))[1:]
+    kw: dict = {
+        "state_names": meta["state_names"],
+        "control_names": meta["control_names"],
+        "failure": meta["failure"],
+    }
+    for key in ("u_lb", "u_ub"):
+        kw[key] = None if meta[key] is None else np.array(meta[key], dtype=float)
+    col = 0
+    for name, shape in meta["columns"]:
+        width = int(np.prod(shape)) if shape else 1
+        n = len(rows) - (name in STEP_FIELDS)
+        cells = [r[col : col + width] for r in rows[:n]]
+        col += width
+        if name == "status":
+            kw[name] = [c[0] for c in cells]
+            continue
+        a = np.array(cells, dtype=float).reshape(n, *shape)
+        if name == "iterations":
+            a = a.astype(int)
+        elif name in ("success", "fallback"):
+            a = a.astype(bool)
+        kw[name] = a
+    return kw
 
 
 def _rmse(e: np.ndarray) -> float:

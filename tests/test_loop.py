@@ -36,8 +36,9 @@ def test_trace_round_trips_through_npz_and_csv(tmp_path):
     assert back.tracking_rmse() == tr.tracking_rmse()
     tr.save(tmp_path / "t.csv")
     rows = (tmp_path / "t.csv").read_text().splitlines()
-    assert len(rows) == 1 + len(tr.t) and rows[0].startswith("t,px [m]")
-    np.testing.assert_allclose(float(rows[1].split(",")[1]), tr.x[0, 0])
+    # the loader's JSON line, the labels, one row per sample
+    assert len(rows) == 2 + len(tr.t) and rows[1].startswith("t,px [m]")
+    np.testing.assert_allclose(float(rows[2].split(",")[1]), tr.x[0, 0])
 
 
 def tiny_trace() -> Trace:

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .buffered import BufferedFunction
+from .interrupt import check as check_interrupt
 from .layout import LayoutError
 from .nlp import NLP
 from .solvers import SolveResult
@@ -168,6 +169,7 @@ class NLPSolver:
         except RuntimeError as err:
             raised = err
         elapsed = time.perf_counter() - start
+        check_interrupt()  # Ctrl-C inside the solver, which turned it into a failure
         if raised is None and not self._eager[variant]:
             res = SolveResult(True, elapsed, partial(self._fields, call, None, elapsed))
             self._pending = res
