@@ -6,9 +6,15 @@ The parser (flags and help) is ``nmpc.cli``'s; ``cmd_bench`` runs the parsed com
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import inspect
 import shlex
+import signal
 import sys
+from pathlib import Path
+
+from nmpc.transcription.interrupt import Interrupted, interruptible
+from nmpc.transcription.outputs import output_path
 
 from .cells import BASELINE
 
@@ -178,9 +184,18 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _outputs(args: argparse.Namespace) -> tuple[Path | None, Path | None, Path | None]:
+    """--out, --plot and --report checked before any cell runs (directories created)."""
+    out = None if args.out is None else output_path(args.out, "--out", (".json",))
+    plot = None if args.plot is None else output_path(args.plot, "--plot")
+    md = None if args.report is None else output_path(args.report, "--report", (".md",))
+    return out, plot, md
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Run the matrix with a progress bar, print the tables, write the outputs. Exit 1 if
-    a cell raised (a solver failure is a result, not an error)."""
+    a cell raised (a solver failure is a result, not an error); 130 or 143 when SIGINT or
+    SIGTERM stopped the run (the finished cells are in the journal and the --out document)."""
     if args.list:
         return cmd_list(args)
     from rich.console import Console
@@ -196,6 +211,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except RuntimeError as err:
         print(f"nmpc bench: error: {err}", file=sys.stderr)
         return 2
+    out, plot, md = _outputs(args)
+    finished, kept = {}, []
+    journal_file = suite.journal_path(out) if out else args.resume
+    if args.resume is not None:
+        kept = suite.read_journal(args.resume)
+        finished = suite.finished_cells(specs, kept)
+        if Path(journal_file).resolve() != Path(args.resume).resolve():
+            kept = list(finished.values())  # a new journal starts with this matrix's cells
     console = Console() if sys.stdout.isatty() else Console(width=250)
     progress = Progress(
         TextColumn("[bold]bench"),
@@ -207,35 +230,63 @@ def cmd_bench(args: argparse.Namespace) -> int:
         transient=True,
         disable=args.quiet,
     )
-    with progress:
-        task = progress.add_task("", total=len(specs))
+    if finished:
+        console.print(f"resuming: {len(finished)} of {len(specs)} cells done in {args.resume}")
+    journal = None if journal_file is None else suite.Journal(journal_file, kept)
+    new: list[dict] = []
+    start = dt.datetime.now(dt.timezone.utc)
+    try:
+        with interruptible(signal.SIGINT, signal.SIGTERM), progress:
+            task = progress.add_task("", total=len(specs), completed=len(finished))
 
-        def done(result: dict) -> None:
-            mark = "" if result["ok"] else " [red]ERROR"
-            progress.update(task, advance=1, description=result["id"] + mark)
-            if args.verbose:
-                console.print(
-                    f"done {result['id']}" + ("" if result["ok"] else " (raised)"), markup=False
-                )
+            def done(result: dict) -> None:
+                if journal is not None:
+                    journal.append(result)
+                new.append(result)
+                mark = "" if result["ok"] else " [red]ERROR"
+                progress.update(task, advance=1, description=result["id"] + mark)
+                if args.verbose:
+                    console.print(
+                        f"done {result['id']}" + ("" if result["ok"] else " (raised)"),
+                        markup=False,
+                    )
 
-        doc = suite.run_suite(
-            specs, args.jobs, args.executor, args.address, command_line(args), done
+            doc = suite.run_suite(
+                specs, args.jobs, args.executor, args.address, command_line(args), done, finished
+            )
+    except Interrupted as stop:
+        cells = suite.in_matrix_order(specs, [*finished.values(), *new])
+        doc = suite.document(
+            cells, start, command_line(args), args.jobs, args.executor, stop.args[0]
         )
+        written = suite.save(doc, out) if out else []
+        print(
+            f"nmpc bench: {stop.args[0]}: stopped after {len(cells)} of {len(specs)} cells"
+            + (f"; resume with --resume {journal_file}" if journal_file else ""),
+            file=sys.stderr,
+        )
+        for path in [*written, *([journal_file] if journal_file else [])]:
+            print(f"wrote {path}", file=sys.stderr)
+        return stop.exit_status
+    finally:
+        if journal is not None:
+            journal.close()
     tol = report.DEFAULT_TOL if args.tol is None else args.tol
     report.print_tables(doc, tol, console)
     errors = [c for c in doc["cells"] if not c["ok"]]
     for c in errors:
         console.print(f"{c['id']}: {c['error']}", style="red", markup=False)
-    written = []
-    if args.out:
-        written += suite.save(doc, args.out)
-    if args.plot:
-        path = report.plot(doc, args.plot, tol=tol)
+    written = [journal_file] if journal_file else []
+    if out:
+        written += suite.save(doc, out)
+    if plot:
+        path = report.plot(doc, plot, tol=tol)
         written += [path] if path else []
-    if args.report:
-        written += report.markdown(doc, args.report, tol)
+    if md:
+        written += report.markdown(doc, md, tol)
     console.print(
         f"{len(doc['cells'])} cells in {doc['wall_time']:.1f} s"
+        + (f" ({len(finished)} resumed)" if finished else "")
         + (f", {len(errors)} raised" if errors else "")
     )
     for path in written:

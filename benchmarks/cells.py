@@ -28,6 +28,8 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from nmpc.transcription.interrupt import check as check_interrupt
+
 from . import baseline
 from .problems import MODEL_SCENARIOS, MUJOCO_PREFIX, get_problem, open_loop_x0, parse_mujoco
 
@@ -86,7 +88,9 @@ def label(spec: dict) -> str:
 
 
 def run_cell(spec: dict) -> dict:
-    """Run one cell; failures are results too ('ok' False, 'error' the message)."""
+    """Run one cell; failures are results too ('ok' False, 'error' the message), but an
+    interruption is not (Ctrl-C, or SIGTERM under 'transcription.interrupt.interruptible'):
+    it raises 'Interrupted', whatever the solver or the integrator made of it."""
     random.seed(spec["seed"])
     np.random.seed(spec["seed"])
     start = time.perf_counter()
@@ -94,7 +98,9 @@ def run_cell(spec: dict) -> dict:
         metrics, timing = _runner(spec)(spec)
         ok, error = True, None
     except Exception as err:  # a benchmark reports a broken cell instead of stopping
+        check_interrupt()
         metrics, timing, ok, error = {}, {}, False, f"{type(err).__name__}: {err}"
+    check_interrupt()
     timing["cell_time"] = time.perf_counter() - start
     return jsonable(
         {

@@ -20,13 +20,15 @@ import logging
 import multiprocessing
 import os
 import platform
+import signal
 import subprocess
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
+
+from nmpc.transcription.outputs import write_atomic, write_text_atomic
 
 from .baseline import BASELINE_PROBLEMS
 from .cells import BASELINE, FATROP_BASELINE, cell_id, make_spec, run_cell
@@ -133,6 +135,8 @@ def run_cells(
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
     done = on_result or (lambda result: None)
+    if not specs:
+        return []
     if executor == "ray":
         results = _run_ray(specs, jobs, address, done)
     elif executor == "dask":
@@ -149,14 +153,27 @@ def run_cells(
 
 
 def _run_pool(specs: list[dict], jobs: int, done: Callable[[dict], None]) -> list[dict]:
-    """A local process pool (spawned workers: no state inherited from the parent)."""
+    """A local process pool (spawned workers: no state inherited from the parent; they ignore
+    SIGINT, and are terminated at once when the parent is interrupted)."""
     ctx = multiprocessing.get_context("spawn")
     results = []
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        for future in as_completed([pool.submit(run_cell, s) for s in specs]):
-            results.append(future.result())
-            done(results[-1])
+    pool = ctx.Pool(jobs, initializer=_ignore_sigint)
+    try:
+        for result in pool.imap_unordered(run_cell, specs):
+            results.append(result)
+            done(result)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
     return results
+
+
+def _ignore_sigint() -> None:
+    """A worker leaves Ctrl-C (sent to the whole process group) to the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def require_executor(executor: str) -> None:
@@ -239,13 +256,36 @@ def run_suite(
     address: str | None = None,
     command: str | None = None,
     on_result: Callable[[dict], None] | None = None,
+    finished: dict[str, dict] | None = None,
 ) -> dict:
-    """Run the matrix and return the results document."""
+    """Run the matrix and return the results document; the cells in 'finished' (by id, from
+    'finished_cells') are not run again but taken as they are."""
+    finished = finished or {}
     start = dt.datetime.now(dt.timezone.utc)
-    cells = run_cells(specs, jobs, executor, address, on_result)
+    todo = [s for s in specs if cell_id(s) not in finished]
+    cells = run_cells(todo, jobs, executor, address, on_result)
+    return document(
+        in_matrix_order(specs, [*finished.values(), *cells]), start, command, jobs, executor
+    )
+
+
+def document(
+    cells: list[dict],
+    start: dt.datetime,
+    command: str | None = None,
+    jobs: int = 1,
+    executor: str = "local",
+    interrupted: str | None = None,
+) -> dict:
+    """The results document of 'cells' (in matrix order) of a run started at 'start'; a
+    partial one names the signal that 'interrupted' it."""
+    cells = [dict(c, timing=dict(c["timing"])) for c in cells]
+    for c in cells:
+        for key in ("vs_baseline", "vs_fatrop_baseline"):
+            c["timing"].pop(key, None)
     attach_baseline_ratios(cells)
     wall = (dt.datetime.now(dt.timezone.utc) - start).total_seconds()
-    return {
+    doc = {
         "schema": SCHEMA_ID,
         "created": start.isoformat(timespec="seconds"),
         "command": command,
@@ -254,6 +294,73 @@ def run_suite(
         "wall_time": wall,
         "cells": cells,
     }
+    if interrupted is not None:
+        doc["interrupted"] = interrupted
+    return doc
+
+
+def in_matrix_order(specs: list[dict], cells: list[dict]) -> list[dict]:
+    """The cells of the matrix 'specs' in its order."""
+    order = {cell_id(s): i for i, s in enumerate(specs)}
+    return sorted((c for c in cells if c["id"] in order), key=lambda c: order[c["id"]])
+
+
+# -- the journal: one finished cell per line ------------------------------------------------
+def journal_path(out: str | Path) -> Path:
+    """The JSON Lines journal that goes with the document at 'out': results.json ->
+    results.jsonl."""
+    return Path(out).with_suffix(".jsonl")
+
+
+def read_journal(path: str | Path, what: str = "--resume") -> list[dict]:
+    """The cells of a journal; a last line cut short (the writer was killed) is skipped, any
+    other line that is not a cell is a ValueError naming 'what'."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} {str(path)!r}: no such file")
+    lines = path.read_text().splitlines()
+    cells = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            cell = json.loads(line)
+        except json.JSONDecodeError:
+            if n == len(lines):
+                break
+            raise ValueError(f"{what} {str(path)!r}: line {n} is not JSON") from None
+        if not isinstance(cell, dict) or not {"id", "spec", "ok"} <= set(cell):
+            raise ValueError(f"{what} {str(path)!r}: line {n} is not a benchmark cell")
+        cells.append(cell)
+    return cells
+
+
+def finished_cells(specs: list[dict], cells: list[dict]) -> dict[str, dict]:
+    """The cells that are results of a spec of the matrix (same id and the same spec), by id
+    (the last one of an id wins)."""
+    wanted = {cell_id(s): s for s in specs}
+    return {c["id"]: c for c in cells if wanted.get(c["id"]) == c["spec"]}
+
+
+class Journal:
+    """A JSON Lines file that gets each finished cell as one line, at once (one write of the
+    whole line, on a file opened for appending): killed at any point, it holds every cell that
+    finished. It starts with the 'cells' given (those resumed), replacing what was there."""
+
+    def __init__(self, path: str | Path, cells: Iterable[dict] = ()) -> None:
+        self.path = Path(path)
+        write_text_atomic(self.path, "".join(_line(c) for c in cells))
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+
+    def append(self, cell: dict) -> None:
+        os.write(self._fd, _line(cell).encode())
+
+    def close(self) -> None:
+        os.close(self._fd)
+
+
+def _line(cell: dict) -> str:
+    return json.dumps(cell, allow_nan=False, separators=(",", ":")) + "\n"
 
 
 def attach_baseline_ratios(cells: list[dict]) -> None:
@@ -355,17 +462,22 @@ def environment() -> dict:
 
 
 def save(doc: dict, path: str | Path) -> list[Path]:
-    """Write the document as JSON at ``path`` and as CSV (one row per cell) next to it."""
+    """Write the document as JSON at 'path' and as CSV (one row per cell) next to it, each
+    whole or not at all (a temporary file renamed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     rows = [flat_row(c) for c in doc["cells"]]
     columns = list(dict.fromkeys(k for r in rows for k in r))
     csv_path = path.with_suffix(".csv")
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, columns)
-        writer.writeheader()
-        writer.writerows(rows)
+
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, columns)
+            writer.writeheader()
+            writer.writerows(rows)
+
+    write_atomic(csv_path, write)
     return [path, csv_path]
 
 

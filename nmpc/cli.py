@@ -108,7 +108,13 @@ def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = Fals
         metavar="KEY=VALUE",
         help="a solver option such as max_iter=100 or tol=1e-8 (repeatable)",
     )
-    p.add_argument("--plot", metavar="FILE", default=None, help="write a figure (.png, .pdf, ...)")
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        default=None,
+        help="write a figure (.png, .pdf, ...); a missing directory of any output file is "
+        "created, before the run",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="print the solver's output")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
@@ -339,7 +345,19 @@ def _bench_parser(sub) -> None:
     p.add_argument(
         "--tol", type=float, default=None, help="accuracy error a best cell may have (default 1e-2)"
     )
-    p.add_argument("--out", metavar="FILE", help="write the results (.json, and .csv next to it)")
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        help="write the results (.json, and .csv next to it); each cell is also appended to "
+        "FILE's .jsonl (results.json -> results.jsonl) as it finishes",
+    )
+    p.add_argument(
+        "--resume",
+        metavar="FILE",
+        default=None,
+        help="a .jsonl journal of an earlier run of the same matrix: its finished cells are "
+        "kept, only the others run",
+    )
     p.add_argument(
         "--report",
         metavar="FILE",
