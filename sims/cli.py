@@ -6,11 +6,15 @@ The parser (flags and help) is ``nmpc.cli``'s; ``cmd_sim`` runs the parsed comma
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from nmpc.mpc.estimation import block_slices
 from nmpc.transcription.base import parse_options
+from nmpc.transcription.interrupt import Interrupted, interruptible
+from nmpc.transcription.outputs import output_path
 
 if TYPE_CHECKING:
     from .runner import Run
@@ -23,13 +27,15 @@ TARGET_FPS = 30.0
 
 
 def _check_paths(args: argparse.Namespace) -> None:
-    """Reject output files whose format is unknown before anything runs."""
-    for path, formats, what in (
-        (args.video, VIDEO_FORMATS, "video"),
-        (args.out, TRACE_FORMATS, "out"),
+    """Check the output files before anything runs: a known format, a directory that exists
+    (created if missing) or a file in the way, named by the flag."""
+    for path, formats, flag in (
+        (args.video, VIDEO_FORMATS, "--video"),
+        (args.out, TRACE_FORMATS, "--out"),
+        (args.plot, (), "--plot"),
     ):
-        if path is not None and Path(path).suffix.lower() not in formats:
-            raise ValueError(f"--{what} must end in one of {formats}, got {path!r}")
+        if path is not None:
+            output_path(path, flag, formats)
 
 
 def _mismatch_text(m: Mismatch) -> str:
@@ -171,7 +177,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
     """Run 'nmpc sim': build the scenario, close the loop, print the summary, write files;
     the exit status is 1 when the run failed (a crash), else 0."""
     _check_paths(args)
-    from .plots import summary_figure
     from .render import try_make_recorder
     from .runner import ESTIMATOR_NAMES, run, video_callback
     from .scenarios import DEFAULT_SCENARIO, Mismatch, build
@@ -206,21 +211,38 @@ def cmd_sim(args: argparse.Namespace) -> int:
             scn.plant.model, args.video, camera=scn.camera, fps=1.0 / (dt * stride)
         )
     try:
-        res = run(
-            scn,
-            args.method,
-            args.intervals,
-            dt,
-            args.duration,
-            estimator=estimator,
-            measure=measure,
-            progress=not args.quiet,
-            options=parse_options(args.solver_option),
-            verbose=args.verbose,
-            callback=video_callback(recorder, stride) if recorder else None,
-            solver=args.solver,
-            compiled=args.compiled,
+        with interruptible(signal.SIGINT, signal.SIGTERM):
+            res = run(
+                scn,
+                args.method,
+                args.intervals,
+                dt,
+                args.duration,
+                estimator=estimator,
+                measure=measure,
+                progress=not args.quiet,
+                options=parse_options(args.solver_option),
+                verbose=args.verbose,
+                callback=video_callback(recorder, stride) if recorder else None,
+                solver=args.solver,
+                compiled=args.compiled,
+            )
+    except BaseException as err:
+        if recorder is not None:
+            recorder.close()
+            print(f"{'video':12s}{Path(args.video).resolve()} ({recorder.frames_written} frames)")
+            recorder = None
+        partial = getattr(err, "run", None)
+        if partial is None:
+            raise
+        print(
+            f"nmpc sim: stopped after {partial.trace.steps} steps: {partial.trace.failure}",
+            file=sys.stderr,
         )
+        _write(partial, args, name, file=sys.stderr)
+        if isinstance(err, Interrupted):
+            return err.exit_status
+        raise
     finally:
         if recorder is not None:
             recorder.close()
@@ -233,6 +255,15 @@ def cmd_sim(args: argparse.Namespace) -> int:
                 f"{'video':12s}{Path(args.video).resolve()} ({recorder.frames_written} frames, "
                 f"{recorder.fps:.0f} fps, rendered at {recorder.render_rate:.0f} frames/s)"
             )
+    _write(res, args, name)
+    return 1 if res.trace.failure else 0
+
+
+def _write(res: Run, args: argparse.Namespace, name: str, file=None) -> None:
+    """The plot and the trace of a run (whole or stopped early) that the flags ask for."""
+    from .plots import summary_figure
+
+    scn = res.scenario
     if args.plot:
         summary_figure(
             res.trace,
@@ -242,8 +273,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
             window=res.window,
             **scn.scenery,
         )
-        print(f"{'plot':12s}{Path(args.plot).resolve()}")
+        print(f"{'plot':12s}{Path(args.plot).resolve()}", file=file)
     if args.out:
         res.trace.save(args.out)
-        print(f"{'trace':12s}{Path(args.out).resolve()}")
-    return 1 if res.trace.failure else 0
+        print(f"{'trace':12s}{Path(args.out).resolve()}", file=file)

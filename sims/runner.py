@@ -157,7 +157,9 @@ def run(
     """Build the controller and the estimator ('estimator' a name or spec, None for the
     plain loop on the measured state), reset the plant and the estimator to 'scn.x0' and run
     the closed loop until the end or the scenario's first failure (then 'trace.failure'
-    says what happened, for example 'crashed at t = 0.90 s: altitude 0.01 m').
+    says what happened, for example 'crashed at t = 0.90 s: altitude 0.01 m'). An exception
+    in the loop (Ctrl-C included) carries the run up to it as 'err.run' (without outcome),
+    once a step has finished.
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
     'solver' and its 'options' solve each step ('compiled': NLP functions in C),
@@ -188,17 +190,24 @@ def run(
         return None if found is None else f"{found[0]} at t = {plant.t:.2f} s: {found[1]}"
 
     start = time.perf_counter()
-    trace = closed_loop(
-        ctrl,
-        plant,
-        duration=duration or scn.duration,
-        dt=dt,
-        reference=scn.reference,
-        progress=progress,
-        callback=on_step,
-        estimator=est,
-        failure=failure,
-    )
+    try:
+        trace = closed_loop(
+            ctrl,
+            plant,
+            duration=duration or scn.duration,
+            dt=dt,
+            reference=scn.reference,
+            progress=progress,
+            callback=on_step,
+            estimator=est,
+            failure=failure,
+        )
+    except BaseException as err:
+        trace = getattr(err, "trace", None)
+        if trace is not None and trace.steps:  # the run up to the exception, as 'err.run'
+            wall = time.perf_counter() - start
+            err.run = Run(scn, trace, ctrl, est, build_time, wall, np.array(acted[: trace.steps]))
+        raise
     wall = time.perf_counter() - start
     outcome = scn.outcome(trace.t, trace.x_true)
     return Run(scn, trace, ctrl, est, build_time, wall, np.array(acted), outcome)
