@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nmpc.transcription.outputs import write_atomic, write_text_atomic
+
 from .cells import BASELINE, is_baseline, label
 
 DEFAULT_TOL = 1e-2
@@ -471,7 +473,7 @@ def plot(
     fig.tight_layout(rect=(0, 0.7 / height, 1, 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return path
 
@@ -574,6 +576,6 @@ def markdown(doc: dict, path: str | Path, tol: float = DEFAULT_TOL) -> list[Path
         lines.append("")
     if figures:
         lines += ["## Plots", ""] + [f + "\n" for f in figures]
-    path.write_text("\n".join(lines))
+    write_text_atomic(path, "\n".join(lines))
     written.insert(0, path)
     return written

@@ -99,7 +99,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from .ocp.library import get_problem
     from .transcription import get_method, get_solver, resimulate, solve
     from .transcription.base import parse_options
+    from .transcription.outputs import output_path
 
+    if args.plot is not None:
+        output_path(args.plot, "--plot")
+    if args.out is not None:
+        output_path(args.out, "--out", (".npz", ".json"))
     ocp = get_problem(args.problem)
     x0 = ocp.meta.get("x0") if ocp.x0_parametric else None
     if args.method.split(":")[0] in EXACT_METHODS:

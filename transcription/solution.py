@@ -12,6 +12,7 @@ import numpy as np
 from nmpc.ocp.labels import component_groups, group_label, split_unit
 
 from .nlp import NLP
+from .outputs import output_path
 from .solvers import SolveResult
 
 
@@ -237,8 +238,9 @@ class Solution:
         return _aligned(rows)
 
     def save(self, path: str | Path) -> None:
-        """Write the trajectories and the summary: '.npz' (arrays) or '.json'."""
-        path = Path(path)
+        """Write the trajectories and the summary: '.npz' (arrays) or '.json' (the suffix
+        picks the format; a missing directory is created)."""
+        path = output_path(path, "path", (".npz", ".json"))
         data = {
             "method": self.method,
             "solver": self.solver,
@@ -261,13 +263,12 @@ class Solution:
             "x_fine": self.x_fine,
             "u_fine": self.u_fine,
         }
-        if path.suffix == ".json":
+        if path.suffix.lower() == ".json":
             plain = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in data.items()}
             path.write_text(json.dumps(plain, indent=1))
-        elif path.suffix == ".npz":
-            np.savez_compressed(path, **{k: np.asarray(v) for k, v in data.items()})
         else:
-            raise ValueError(f"a solution is saved as .npz or .json, got {str(path)!r}")
+            with path.open("wb") as fh:  # a file, so that numpy adds no '.npz' of its own
+                np.savez_compressed(fh, **{k: np.asarray(v) for k, v in data.items()})
 
     def plot(self, path: str | None = None, title: str | None = None):
         """States and controls against their bounds in a compact grid; saved to 'path' if given.
