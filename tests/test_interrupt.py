@@ -180,3 +180,26 @@ def test_a_missing_directory_is_created_before_the_run(tmp_path, no_run):
     with pytest.raises(Ran):
         nmpc_main(["sim", "car", "--out", str(tmp_path / "a/b/t.csv")])
     assert (tmp_path / "a" / "b").is_dir() and not (tmp_path / "a/b/t.csv").exists()
+
+
+def test_interruptible_records_the_signal_and_leaves_ignored_ones_alone():
+    import pickle
+
+    from nmpc.transcription import interrupt
+
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        with interrupt.interruptible(signal.SIGINT, signal.SIGTERM):
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN  # a worker's stays
+            with pytest.raises(interrupt.Interrupted) as info:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(1.0)  # the handler runs before this returns
+            assert interrupt.pending() == signal.SIGINT
+            with pytest.raises(interrupt.Interrupted):  # what a solver calls after a solve
+                interrupt.check()
+        assert interrupt.pending() is None
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        back = pickle.loads(pickle.dumps(info.value))  # from a worker to the parent
+        assert back.signum == signal.SIGINT and back.exit_status == 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)

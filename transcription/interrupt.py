@@ -27,6 +27,9 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
 
+    def __reduce__(self):  # pickled by its number (from a worker process to its parent)
+        return type(self), (self.signum,)
+
     @property
     def exit_status(self) -> int:
         return 128 + self.signum
@@ -42,19 +45,21 @@ def _handler(signum: int, frame: object) -> None:
 @contextmanager
 def interruptible(*signals: int) -> Iterator[None]:
     """Within the block, the 'signals' (default SIGINT) raise 'Interrupted' and are recorded
-    for 'check()'; the previous handlers come back after it. Outside the main thread (where
-    Python cannot set handlers) this does nothing."""
+    for 'check()'; the previous handlers come back after it. A signal that is ignored
+    (SIG_IGN, as in a benchmark worker) stays ignored; outside the main thread (where Python
+    cannot set handlers) this does nothing."""
     global _depth, _pending
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     signals = signals or (signal.SIGINT,)
     previous = {s: signal.getsignal(s) for s in signals}
+    previous = {s: h for s, h in previous.items() if h is not signal.SIG_IGN}
     if _depth == 0:
         _pending = None
     _depth += 1
     try:
-        for s in signals:
+        for s in previous:
             signal.signal(s, _handler)
         yield
     finally:
