@@ -249,3 +249,21 @@ def test_ctrl_c_inside_a_solve_or_an_integration_is_a_keyboard_interrupt(where):
     tr = info.value.trace
     assert 0 < tr.steps < steps / 2 and np.all(tr.success) and not tr.failure.startswith("div")
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+
+
+def test_ctrl_c_in_an_open_loop_solve_is_a_keyboard_interrupt():
+    """A prepared solve of 1.1 s (measured: 95 limited-memory iterations) gets SIGINT after
+    0.3 s: KeyboardInterrupt, not a Solution with Ipopt's NonIpopt_Exception_Thrown."""
+    from nmpc.ocp.library import get_problem
+    from nmpc.transcription import prepare
+
+    slow = {"tol": 1e-14, "max_iter": 5000, "hessian_approximation": "limited-memory"}
+    prepared = prepare(get_problem("cartpole_swingup"), "multiple_shooting", N=100, options=slow)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(Interrupted):
+            prepared.solve()
+    finally:
+        timer.cancel()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -19,6 +19,7 @@ from .base import Transcription, get_method
 from .buffered import BufferedFunction
 from .diagnose import explain
 from .guess import initial_guess
+from .interrupt import interruptible
 from .nlp import nlp_parameters
 from .refine import as_refinement, refine_mesh
 from .solution import Solution, solution_function
@@ -84,11 +85,13 @@ class OCPSolver:
         at start time 't0', starting from 'guess' (any form of nmpc.transcription.guess:
         a Solution of any backend, a trajectory, a dict by variable) or the OCP's declared
         guess. A failed solve is a Solution with 'success' False and, where a NaN or inf is
-        to blame, a 'message' naming its first offender."""
+        to blame, a 'message' naming its first offender. Ctrl-C during the solve raises
+        KeyboardInterrupt ('interrupt.Interrupted'), not a failed Solution."""
         p = self.parameters(x0, params, t0)
         x0_num = None if x0 is None else np.asarray(x0, float).ravel()
         w0 = initial_guess(self.nlp, x0_num, guess, guess_in, t0)
-        res = self.solver.solve(p, w0)
+        with interruptible():
+            res = self.solver.solve(p, w0)
         self._evaluate.run()  # trajectories and violation from the solver's buffers
         sol = Solution.from_result(
             self.nlp, res, p, self.build_time, repr(self.solver.solver), self._evaluate.outputs
