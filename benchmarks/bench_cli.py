@@ -234,6 +234,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         console.print(f"resuming: {len(finished)} of {len(specs)} cells done in {args.resume}")
     journal = None if journal_file is None else suite.Journal(journal_file, kept)
     new: list[dict] = []
+    env = suite.environment()  # read now: an interrupted run writes its document at once
     start = dt.datetime.now(dt.timezone.utc)
     try:
         with interruptible(signal.SIGINT, signal.SIGTERM), progress:
@@ -257,7 +258,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except Interrupted as stop:
         cells = suite.in_matrix_order(specs, [*finished.values(), *new])
         doc = suite.document(
-            cells, start, command_line(args), args.jobs, args.executor, stop.args[0]
+            cells, start, command_line(args), args.jobs, args.executor, stop.args[0], env
         )
         written = suite.save(doc, out) if out else []
         print(

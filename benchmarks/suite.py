@@ -276,9 +276,11 @@ def document(
     jobs: int = 1,
     executor: str = "local",
     interrupted: str | None = None,
+    env: dict | None = None,
 ) -> dict:
-    """The results document of 'cells' (in matrix order) of a run started at 'start'; a
-    partial one names the signal that 'interrupted' it."""
+    """The results document of 'cells' (in matrix order) of a run started at 'start' on the
+    'environment()' 'env' (default: read now); a partial one names the signal that
+    'interrupted' it."""
     cells = [dict(c, timing=dict(c["timing"])) for c in cells]
     for c in cells:
         for key in ("vs_baseline", "vs_fatrop_baseline"):
@@ -290,7 +292,7 @@ def document(
         "created": start.isoformat(timespec="seconds"),
         "command": command,
         "settings": {"jobs": jobs, "executor": executor},
-        "environment": environment(),
+        "environment": environment() if env is None else env,
         "wall_time": wall,
         "cells": cells,
     }

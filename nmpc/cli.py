@@ -17,6 +17,7 @@ work for one release and print a deprecation warning.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 
@@ -29,6 +30,10 @@ SCENARIO_NAMES = {
     "drone": ("figure8", "hover", "point", "obstacle"),
     "car": ("circle", "track", "lane_change"),
 }
+
+
+#: the exit statuses of a run stopped by SIGINT and SIGTERM (128 + the signal)
+INTERRUPTED = (130, 143)
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -426,7 +431,8 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the process's arguments), run the subcommand, return its exit
-    status: 0 done, 1 a solve or a cell failed, 2 a usage or input error."""
+    status: 0 done, 1 a solve or a cell failed, 2 a usage or input error, 130 or 143 stopped
+    by SIGINT or SIGTERM (as the command, argv None, the process exits then at once)."""
     import numpy as np
 
     formatter, warnings.formatwarning = warnings.formatwarning, _format_warning
@@ -436,10 +442,17 @@ def main(argv: list[str] | None = None) -> int:
         warnings.formatwarning = formatter
     np.set_printoptions(precision=4, suppress=True)
     try:
-        return args.func(args)
+        status = args.func(args)
     except (ValueError, TypeError) as err:
         print(f"nmpc: error: {err}", file=sys.stderr)
         return 2
+    if argv is None and status in INTERRUPTED:
+        # the process was told to stop and its results are on disk: skip the interpreter's
+        # teardown (CasADi's alone takes 0.4 s, a bench's about 1 s)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
 
 
 if __name__ == "__main__":

@@ -74,7 +74,7 @@ def test_a_killed_bench_keeps_its_cells_and_resumes(tmp_path, uninterrupted, sig
     _, err = proc.communicate(timeout=60)
     stopped = time.monotonic() - start
     assert proc.returncode == 128 + sig, err
-    # measured 0.8 to 1.1 s from the signal to the exit (the document and the CSV written)
+    # measured 0.03 to 0.09 s from the signal to the exit, the document and the CSV written
     assert stopped < 2.0, stopped
     cells = [json.loads(line) for line in lines(journal)]  # every line a whole cell
     assert 2 <= len(cells) < 8, err
