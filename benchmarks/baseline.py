@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from nmpc.transcription.interrupt import check as check_interrupt
+
 #: benchmarks/PROBLEMS.md's reference results (plain CasADi, Ipopt defaults).
 REFERENCE = {
     "cartpole_swingup": {"objective": {"ss": 53.6638, "ms": 53.6638, "dc": 53.6628}},
@@ -452,6 +454,7 @@ def open_loop(
         t0 = time.perf_counter()
         out = solver(**args)
         times.append(time.perf_counter() - t0)
+        check_interrupt()  # the harness: Ctrl-C stops the cell, Ipopt would hide it
         records.append(_stats(solver))
     w = np.array(out["x"]).ravel()
     u = np.atleast_2d(pb.controls(w).reshape(N, -1))
@@ -534,6 +537,7 @@ class BaselineMPC:
         start = time.perf_counter()
         out = self.solver(x0=w0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
         info = {"solve_time": time.perf_counter() - start} | _stats(self.solver)
+        check_interrupt()  # the harness: Ctrl-C stops the run, Ipopt would hide it
         w = np.array(out["x"]).ravel()
         if self.order is not None:
             w = w[self.order]
