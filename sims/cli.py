@@ -175,7 +175,8 @@ def _measure(items: list[str] | None) -> list[str] | None:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run 'nmpc sim': build the scenario, close the loop, print the summary, write files;
-    the exit status is 1 when the run failed (a crash), else 0."""
+    the exit status is 1 when the run failed (a crash), else 0. Stopped by SIGINT or SIGTERM
+    (130, 143) or an exception, it still writes the trace, the plot and the video so far."""
     _check_paths(args)
     from .render import try_make_recorder
     from .runner import ESTIMATOR_NAMES, run, video_callback
@@ -230,7 +231,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     except BaseException as err:
         if recorder is not None:
             recorder.close()
-            print(f"{'video':12s}{Path(args.video).resolve()} ({recorder.frames_written} frames)")
+            frames = recorder.frames_written
+            print(f"{'video':12s}{Path(args.video).resolve()} ({frames} frames)", file=sys.stderr)
             recorder = None
         partial = getattr(err, "run", None)
         if partial is None:
@@ -260,11 +262,15 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _write(res: Run, args: argparse.Namespace, name: str, file=None) -> None:
-    """The plot and the trace of a run (whole or stopped early) that the flags ask for."""
+    """The trace, then the plot (the slower) of a run, whole or stopped early, that the flags
+    ask for."""
     from .plots import summary_figure
 
-    scn = res.scenario
+    if args.out:
+        res.trace.save(args.out)
+        print(f"{'trace':12s}{Path(args.out).resolve()}", file=file)
     if args.plot:
+        scn = res.scenario
         summary_figure(
             res.trace,
             args.vehicle,
@@ -274,6 +280,3 @@ def _write(res: Run, args: argparse.Namespace, name: str, file=None) -> None:
             **scn.scenery,
         )
         print(f"{'plot':12s}{Path(args.plot).resolve()}", file=file)
-    if args.out:
-        res.trace.save(args.out)
-        print(f"{'trace':12s}{Path(args.out).resolve()}", file=file)
