@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import imageio.v3 as iio3
 import numpy as np
 import pytest
 
@@ -113,10 +114,11 @@ def test_resume_skips_a_cut_line_and_rejects_what_is_not_a_journal(tmp_path, uni
 
 
 def test_an_interrupted_sim_writes_its_trace_and_plot(tmp_path):
-    """SIGINT after five solves (counted in the solver output of -v) of a 20 s car run."""
-    out, plot = tmp_path / "t.npz", tmp_path / "p.png"
+    """SIGINT after five solves (counted in the solver output of -v) of a 20 s car run with a
+    GIF of one frame per step."""
+    out, plot, video = tmp_path / "t.npz", tmp_path / "p.png", tmp_path / "v.gif"
     cmd = [sys.executable, "-m", "nmpc", "sim", "car", "--duration", "20", "-q", "-v"]
-    cmd += ["--out", str(out), "--plot", str(plot)]
+    cmd += ["--out", str(out), "--plot", str(plot), "--video", str(video)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     solves = 0
     for line in proc.stdout:
@@ -133,6 +135,12 @@ def test_an_interrupted_sim_writes_its_trace_and_plot(tmp_path):
     np.testing.assert_allclose(np.diff(tr.t), 0.05, atol=1e-9)  # the scenario's 20 Hz
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"stopped after {tr.steps} steps" in err
+    frames = re.search(r"video .*v\.gif \((\d+) frames\)", err)
+    if frames is None:
+        pytest.skip("no offscreen rendering here: " + err[-300:])
+    # one frame per finished step (the last one may have been cut in its callback)
+    n = len(iio3.imread(video, index=None))
+    assert int(frames.group(1)) == n and tr.steps - 1 <= n <= tr.steps
 
 
 class Ran(Exception):
