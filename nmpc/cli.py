@@ -446,6 +446,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError) as err:
         print(f"nmpc: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:  # Ctrl-C where no subcommand keeps partial results
+        print("nmpc: interrupted", file=sys.stderr)
+        status = getattr(err, "exit_status", 130)
     if argv is None and status in INTERRUPTED:
         # the process was told to stop and its results are on disk: skip the interpreter's
         # teardown (CasADi's alone takes 0.4 s, a bench's about 1 s)
