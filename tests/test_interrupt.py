@@ -26,12 +26,12 @@ from nmpc.benchmarks import schema, suite
 from nmpc.cli import main as nmpc_main
 from nmpc.mpc import Trace
 
-#: 8 open-loop cells of about 0.4 s each (measured)
+#: 10 open-loop cells of about 0.4 s each (measured)
 MATRIX = [
     "--problems",
     "bryson_denham",
     "-N",
-    "4,6,8,10,12,14,16,18",
+    "4,6,8,10,12,14,16,18,20,22",
     "--method",
     "multiple_shooting",
     "--no-baseline",
@@ -78,7 +78,7 @@ def test_a_killed_bench_keeps_its_cells_and_resumes(tmp_path, uninterrupted, sig
     # measured 0.03 to 0.09 s from the signal to the exit, the document and the CSV written
     assert stopped < 2.0, stopped
     cells = [json.loads(line) for line in lines(journal)]  # every line a whole cell
-    assert 2 <= len(cells) < 8, err
+    assert 2 <= len(cells) < 10, err
     assert all(c["ok"] and c["metrics"]["success"] for c in cells)  # none cut short as failed
     partial = suite.load(out)
     schema.validate(partial)
@@ -93,7 +93,7 @@ def test_a_killed_bench_keeps_its_cells_and_resumes(tmp_path, uninterrupted, sig
     schema.validate(whole)
     assert "interrupted" not in whole
     assert suite.compare(whole, uninterrupted) == []
-    assert len(lines(journal)) == 8  # the resumed cells and the new ones, each once
+    assert len(lines(journal)) == 10  # the resumed cells and the new ones, each once
     resumed = {c["id"]: c for c in cells}
     for c in whole["cells"]:  # the finished cells are kept as they were, timings included
         if c["id"] in resumed:
