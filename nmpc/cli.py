@@ -8,6 +8,7 @@ One set of conventions across the subcommands:
     --compiled            compile the NLP functions to C (cached on disk)
     --solver-option K=V   an option of the solver (repeatable)
     --plot FILE           a figure;  --out FILE  the run's data;  --video FILE  a video (sim)
+                          (checked before the run; a missing directory is created)
     -v, --verbose         solver output;  -q, --quiet  no progress bar
 
 Old spellings (``--horizon``, ``--N``, ``--methods``, ``--trace``, ``--no-progress`` ...) still
