@@ -74,6 +74,7 @@ def test_a_killed_bench_keeps_its_cells_and_resumes(tmp_path, uninterrupted, sig
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     stopped = time.monotonic() - start
+    print(f"\n{signal.Signals(sig).name}, --jobs {jobs}: exit {stopped:.3f} s after the signal")
     assert proc.returncode == 128 + sig, err
     # measured 0.03 to 0.09 s from the signal to the exit, the document and the CSV written
     assert stopped < 2.0, stopped
