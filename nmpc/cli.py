@@ -8,6 +8,7 @@ One set of conventions across the subcommands:
     --compiled            compile the NLP functions to C (cached on disk)
     --solver-option K=V   an option of the solver (repeatable)
     --plot FILE           a figure;  --out FILE  the run's data;  --video FILE  a video (sim)
+                          (checked before the run; a missing directory is created)
     -v, --verbose         solver output;  -q, --quiet  no progress bar
 
 Old spellings (--horizon, --N, --methods, --trace, --no-progress ...) still
@@ -17,6 +18,7 @@ work for one release and print a deprecation warning.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 
@@ -29,6 +31,10 @@ SCENARIO_NAMES = {
     "drone": ("figure8", "hover", "point", "obstacle"),
     "car": ("circle", "track", "lane_change"),
 }
+
+
+#: the exit statuses of a run stopped by SIGINT and SIGTERM (128 + the signal)
+INTERRUPTED = (130, 143)
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -108,7 +114,13 @@ def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = Fals
         metavar="KEY=VALUE",
         help="a solver option such as max_iter=100 or tol=1e-8 (repeatable)",
     )
-    p.add_argument("--plot", metavar="FILE", default=None, help="write a figure (.png, .pdf, ...)")
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        default=None,
+        help="write a figure (.png, .pdf, ...); a missing directory of any output file is "
+        "created, before the run",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="print the solver's output")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
@@ -339,7 +351,19 @@ def _bench_parser(sub) -> None:
     p.add_argument(
         "--tol", type=float, default=None, help="accuracy error a best cell may have (default 1e-2)"
     )
-    p.add_argument("--out", metavar="FILE", help="write the results (.json, and .csv next to it)")
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        help="write the results (.json, and .csv next to it); each cell is also appended to "
+        "FILE's .jsonl (results.json -> results.jsonl) as it finishes",
+    )
+    p.add_argument(
+        "--resume",
+        metavar="FILE",
+        default=None,
+        help="a .jsonl journal of an earlier run of the same matrix: its finished cells are "
+        "kept, only the others run",
+    )
     p.add_argument(
         "--report",
         metavar="FILE",
@@ -408,7 +432,8 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the process's arguments), run the subcommand, return its exit
-    status: 0 done, 1 a solve or a cell failed, 2 a usage or input error."""
+    status: 0 done, 1 a solve or a cell failed, 2 a usage or input error, 130 or 143 stopped
+    by SIGINT or SIGTERM (as the command, argv None, the process exits then at once)."""
     import numpy as np
 
     formatter, warnings.formatwarning = warnings.formatwarning, _format_warning
@@ -418,10 +443,20 @@ def main(argv: list[str] | None = None) -> int:
         warnings.formatwarning = formatter
     np.set_printoptions(precision=4, suppress=True)
     try:
-        return args.func(args)
+        status = args.func(args)
     except (ValueError, TypeError) as err:
         print(f"nmpc: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:  # Ctrl-C where no subcommand keeps partial results
+        print("nmpc: interrupted", file=sys.stderr)
+        status = getattr(err, "exit_status", 130)
+    if argv is None and status in INTERRUPTED:
+        # the process was told to stop and its results are on disk: skip the interpreter's
+        # teardown (CasADi's alone takes 0.4 s, a bench's about 1 s)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
 
 
 if __name__ == "__main__":
