@@ -7,6 +7,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .trace import _aligned
+
 
 class StepInfo:
     """What the last 'step' did: the solver's status and outcome (see
@@ -45,9 +47,35 @@ class StepInfo:
         self.extra = {} if extra is None else extra
 
     def __repr__(self) -> str:
+        if not self.recorded:
+            return "StepInfo (no step yet)"
+        status = f"{self.status}, outcome {self.outcome or '-'}"
+        return "StepInfo\n" + _aligned(
+            [
+                ("status", status + ("" if self.success else f"; {self._flag()}")),
+                ("iterations", str(self.iterations)),
+                ("solve time", f"{1e3 * self.solve_time:.3g} ms"),
+                ("cost", f"{self.cost:.6g}"),
+                ("plan", "none" if self.plan is None else "kept (read on demand)"),
+            ]
+        )
+
+    def _flag(self) -> str:
+        if self.success:
+            return "success"
+        return "FAILED, fallback applied" if self.fallback else "FAILED"
+
+    @property
+    def recorded(self) -> bool:
+        """Whether a step has filled this record (a fresh StepInfo has no status)."""
+        return bool(self.status) or self.result is not None
+
+    def brief(self) -> str:
+        """One line: status, iterations and solve time."""
+        plural = "" if self.iterations == 1 else "s"
         return (
-            f"StepInfo(success={self.success}, fallback={self.fallback}, "
-            f"status={self.status!r}, iterations={self.iterations})"
+            f"{self.status} ({self._flag()}), {self.iterations} iteration{plural}, "
+            f"{1e3 * self.solve_time:.3g} ms"
         )
 
     @property
@@ -112,6 +140,21 @@ class Controller(ABC):
     @abstractmethod
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """The control to apply at time ``t`` in measured state ``x``."""
+
+    def __repr__(self) -> str:
+        rows = [
+            *self._repr_rows(),
+            ("sizes", f"nx = {self.nx}, nu = {self.nu}; control period {self.dt:.4g} s"),
+        ]
+        last = getattr(self, "last", None)
+        if last is not None and last.recorded:
+            rows.append(("last step", last.brief()))
+        name = getattr(getattr(self, "prob", None), "name", None)
+        return f"{type(self).__name__}" + (f" of {name!r}" if name else "") + "\n" + _aligned(rows)
+
+    def _repr_rows(self) -> list[tuple[str, str]]:
+        """(label, text) rows that say what the controller is (for the repr)."""
+        return []
 
     def reset(self) -> None:  # noqa: B027 - optional hook, stateless controllers keep it
         """Forget warm starts and history (default: nothing to forget)."""

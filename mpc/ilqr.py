@@ -297,6 +297,12 @@ class ILQR(Controller):
         ls()
         return ls.outputs
 
+    def _repr_rows(self) -> list[tuple[str, str]]:
+        return [
+            ("horizon", f"N = {self.N} steps, T = {self.N * self.dt:.4g} s"),
+            ("stopping", f"max_iter = {self.max_iter}, tol = {self.tol:.3g}"),
+        ]
+
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """Plan from x (warm-started by the previous plan shifted one step); apply u_0."""
         U0 = None if self._U is None else np.vstack([self._U[1:], self._U[-1:]])

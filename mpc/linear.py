@@ -254,6 +254,14 @@ class LinearMPC(Controller):
         bl = np.concatenate([self._bl[:nU], self._rows_lb - v[nU:]])
         return self._H, self._c + v[:nU], self._Arows, bu, bl
 
+    def _repr_rows(self) -> list[tuple[str, str]]:
+        rows = int(np.isfinite(self._bu).sum() + np.isfinite(self._bl).sum())
+        return [
+            ("horizon", f"N = {self.N} steps, T = {self.N * self.dt:.4g} s"),
+            ("QP", f"{self._nU} variables, {rows} finite bounds (condensed, DAQP)"),
+            ("state rows", "soft" if self.soft else "hard"),
+        ]
+
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """u_0 of the QP at the measured state x (the time is not used: the model is LTI)."""
         x = np.asarray(x, dtype=float)

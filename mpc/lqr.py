@@ -194,6 +194,14 @@ class LQR(Controller):
         self.schedule = schedule
         self.last = StepInfo()
 
+    def _repr_rows(self) -> list[tuple[str, str]]:
+        gain = "constant K" if self.schedule is None else "time-varying K(t) (finite horizon)"
+        bounded = np.isfinite(self.u_lb).any() or np.isfinite(self.u_ub).any()
+        return [
+            ("law", f"u = u_ref - K (x - x_ref), {gain}"),
+            ("bounds", "clipped to the control bounds" if bounded else "no control bounds"),
+        ]
+
     @classmethod
     def from_ocp(cls, ocp, target, dt: float, kind: str = "discrete", params=None) -> LQR:
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp

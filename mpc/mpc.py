@@ -99,6 +99,7 @@ class MPC(Controller):
         self.prob = prob
         self.nlp = self.method.transcribe(prob)
         self.warm_start = warm_start
+        self.terminal = (terminal_cost, terminal_set)
         variants = {"cold": limits}
         if warm_start:
             top, native = spec.split_options(spec.options)
@@ -113,6 +114,19 @@ class MPC(Controller):
         self.dt = float(grid[1] - grid[0]) * self.T
         self._prepare_step(self.nlp)
         self.reset()
+
+    def _repr_rows(self) -> list[tuple[str, str]]:
+        solver = self.solver.solver.name + (" (compiled)" if self.solver.compiled else "")
+        options = ["warm start" if self.warm_start else "cold starts"]
+        cost, alpha = self.terminal
+        options += [f"terminal cost {cost}"] if cost else []
+        options += [f"terminal set alpha = {alpha:.3g}"] if alpha is not None else []
+        return [
+            ("method", f"{self.method.name}, solver {solver}"),
+            ("horizon", f"N = {self.method.N} intervals, T = {self.T:.4g} s"),
+            ("NLP", f"{self.nlp.nw} variables, {self.nlp.ng} constraints"),
+            ("options", ", ".join(options)),
+        ]
 
     # -- set-up --------------------------------------------------------------------------
     def _terminal_ingredients(self, prob, kind, target, alpha):

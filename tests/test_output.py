@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 
 from nmpc import MPC, OCP, ModelPlant, closed_loop, solve
+from nmpc.mpc import LinearMPC
+from nmpc.mpc.ilqr import ILQR
+from nmpc.mpc.lqr import LQR
 from nmpc.ocp import library, models
 from nmpc.ocp.library import get_problem
 from nmpc.transcription import solution as solution_module
@@ -48,6 +51,39 @@ def test_nlp_repr_is_short(quadrotor):
     assert f"variables    {21 * 12 + 20 * 4} (252 x, 80 u)" in text
     assert f"constraints  {22 * 12} ({22 * 12} equalities, 0 inequalities)" in text
     assert "parameters   1 (t0)" in text
+
+
+def test_mpc_and_step_info_reprs_are_short_and_rounded():
+    ctrl = MPC(get_problem("car_circle"), N=10, dt=0.05)
+    assert repr(ctrl.last) == "StepInfo (no step yet)"
+    ctrl.step(np.zeros(4))
+    text, info = repr(ctrl), ctrl.last
+    assert len(text.splitlines()) <= 10 and "array" not in text
+    # multiple shooting, N = 10, nx = 4, nu = 2: 11 x 4 + 10 x 2 = 64 variables,
+    # 10 gaps and the initial state, 4 each: 44 constraints
+    assert "multiple_shooting, solver ipopt" in text and "N = 10 intervals, T = 0.5 s" in text
+    assert "64 variables, 44 constraints" in text and "nx = 4, nu = 2" in text
+    assert f"{info.result.status} (success), {info.result.iterations} iterations" in text
+    lines = repr(info).splitlines()
+    assert len(lines) <= 10 and f"{1e3 * info.result.solve_time:.3g} ms" in repr(info)
+    assert lines[1].split() == ["status", info.result.status + ",", "outcome", "success"]
+    assert f"cost        {info.result.f:.6g}" in lines
+
+
+def test_the_other_controllers_say_what_they_are():
+    dt = 0.1
+    A, B = np.array([[1.0, dt], [0.0, 1.0]]), np.array([[0.5 * dt**2], [dt]])
+    lin = LinearMPC(A, B, np.eye(2), [[1.0]], N=10, u_lb=-1, u_ub=1, dt=dt)
+    lin.step(np.ones(2))
+    text = repr(lin)
+    # 10 controls, each with a lower and an upper bound
+    assert "10 variables, 20 finite bounds" in text and "N = 10 steps, T = 1 s" in text
+    assert f"{lin.last.iterations} iterations" in text and len(text.splitlines()) <= 10
+    hover = get_problem("quadrotor_hover")
+    lqr = LQR.from_ocp(hover, (hover.meta["xref"], hover.meta["uref"]), dt=0.05)
+    assert "constant K" in repr(lqr) and "nx = 12, nu = 4" in repr(lqr)
+    assert "last step" not in repr(lqr)  # LQR records no steps
+    assert "N = 20 steps, T = 1 s" in repr(ILQR(get_problem("car_circle"), N=20, dt=0.05))
 
 
 def aligned_at(text: str, column: int) -> bool:
