@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import os
 import shlex
 import sys
 
@@ -189,6 +190,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import report, suite
 
     specs = matrix_from_args(args)
+    if args.wide and args.columns:
+        raise ValueError("give --wide or --columns, not both")
+    columns = "wide" if args.wide else _split([args.columns], ",") if args.columns else None
+    report.table_columns(columns)  # a named error for an unknown column, before any cell runs
     if args.jobs < 1:
         raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
     try:
@@ -196,7 +201,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except RuntimeError as err:
         print(f"nmpc bench: error: {err}", file=sys.stderr)
         return 2
-    console = Console() if sys.stdout.isatty() else Console(width=250)
+    # a terminal's width, or COLUMNS; piped without COLUMNS, wide enough for every column
+    wide_pipe = not sys.stdout.isatty() and "COLUMNS" not in os.environ
+    console = Console(width=250) if wide_pipe else Console()
     progress = Progress(
         TextColumn("[bold]bench"),
         BarColumn(),
@@ -222,7 +229,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             specs, args.jobs, args.executor, args.address, command_line(args), done
         )
     tol = report.DEFAULT_TOL if args.tol is None else args.tol
-    report.print_tables(doc, tol, console)
+    report.print_tables(doc, tol, console, columns)
     errors = [c for c in doc["cells"] if not c["ok"]]
     for c in errors:
         console.print(f"{c['id']}: {c['error']}", style="red", markup=False)

@@ -118,39 +118,71 @@ def _ms(v) -> str:
     return "-" if v is None else f"{1e3 * v:.3g}"
 
 
-OPEN_COLUMNS = [
-    "",
-    "problem",
-    "method",
-    "N",
-    "ok",
-    "iter",
-    "objective",
-    "viol",
-    "final err",
-    "path viol",
-    "solve ms ± iqr",
-    "build s",
-    "x base",
-    "vars/cons",
-    "nnz J/H",
+# (key, header) of every column; the terminal shows COMPACT_* by default (it fits in 100
+# columns), '--wide' all of them, '--columns' a selection by key; the markdown has all.
+OPEN_TABLE = [
+    ("best", ""),
+    ("problem", "problem"),
+    ("method", "method"),
+    ("N", "N"),
+    ("ok", "ok"),
+    ("iter", "iter"),
+    ("objective", "objective"),
+    ("viol", "viol"),
+    ("final_err", "final err"),
+    ("path_viol", "path viol"),
+    ("accuracy", "accuracy"),
+    ("solve_ms", "solve ms ± iqr"),
+    ("build_s", "build s"),
+    ("x_base", "x base"),
+    ("size", "vars/cons"),
+    ("nnz", "nnz J/H"),
 ]
-LOOP_COLUMNS = [
-    "",
-    "scenario",
-    "method",
-    "N",
-    "RMSE m",
-    "J_cl",
-    "fail/fb",
-    "viol",
-    "step ms med/p95/max",
-    "solve ms",
-    "overhead ms",
-    "iter med/max",
-    "misses",
-    "x base",
+LOOP_TABLE = [
+    ("best", ""),
+    ("scenario", "scenario"),
+    ("method", "method"),
+    ("N", "N"),
+    ("rmse", "RMSE m"),
+    ("cost", "J_cl"),
+    ("fail", "fail/fb"),
+    ("viol", "viol"),
+    ("step_ms", "step ms med/p95/max"),
+    ("solve_ms", "solve ms"),
+    ("overhead_ms", "overhead ms"),
+    ("iter", "iter med/max"),
+    ("misses", "misses"),
+    ("x_base", "x base"),
 ]
+OPEN_COLUMNS = [header for _, header in OPEN_TABLE]
+LOOP_COLUMNS = [header for _, header in LOOP_TABLE]
+COMPACT_OPEN = ("best", "method", "N", "ok", "iter", "objective", "accuracy", "solve_ms", "x_base")
+COMPACT_LOOP = ("best", "method", "N", "rmse", "fail", "step_ms", "iter", "misses", "x_base")
+#: shorter (header, cell) of a few columns in the compact table
+_SHORT = {
+    "solve_ms": ("solve ms", lambda v: v.split(" ± ")[0]),
+    "fail": ("fail", lambda v: v.split("/")[0]),
+    "step_ms": ("step ms", lambda v: "/".join(v.split("/")[:2])),
+    "iter": ("iter", lambda v: v),
+    "misses": ("misses", lambda v: v.split(" @ ")[0]),
+}
+
+
+def table_columns(columns: str | list[str] | None) -> tuple[list[str], list[str]]:
+    """The keys of the open- and closed-loop columns to print: None the compact default,
+    'wide' all of them, else a selection (keys of OPEN_TABLE or LOOP_TABLE, in their order)."""
+    open_keys, loop_keys = [k for k, _ in OPEN_TABLE], [k for k, _ in LOOP_TABLE]
+    if columns is None:
+        return list(COMPACT_OPEN), list(COMPACT_LOOP)
+    if columns == "wide":
+        return open_keys, loop_keys
+    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):
+        raise TypeError(f"columns must be None, 'wide' or a list of column keys, got {columns!r}")
+    unknown = [c for c in columns if c not in open_keys and c not in loop_keys]
+    if unknown or not columns:
+        known = list(dict.fromkeys(open_keys + loop_keys))
+        raise ValueError(f"unknown columns {unknown}; columns: {', '.join(known)}")
+    return [k for k in open_keys if k in columns], [k for k in loop_keys if k in columns]
 
 
 def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
@@ -178,6 +210,7 @@ def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
                     _g(m["constraint_violation"], ".1e"),
                     _g(m["final_error"], ".1e"),
                     _g(m["path_violation"], ".1e"),
+                    _g(accuracy(c), ".1e"),
                     f"{_ms(t['solve_time_median'])} ± {_ms(t['solve_time_iqr'])}",
                     _g(t["build_time"], ".2f"),
                     _g(t.get("vs_baseline"), ".2f"),
@@ -223,40 +256,75 @@ def loop_rows(doc: dict) -> list[list[str]]:
     return rows
 
 
-def print_tables(doc: dict, tol: float = DEFAULT_TOL, console=None) -> None:
-    """The open- and closed-loop tables in the terminal (rich)."""
+def print_tables(
+    doc: dict, tol: float = DEFAULT_TOL, console=None, columns: str | list[str] | None = None
+) -> None:
+    """The open- and closed-loop tables in the terminal (rich): the compact columns by
+    default (each problem a heading row), all with columns='wide', or the keys given (see
+    'table_columns')."""
+    from rich import box
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     console = console or Console()
-    for title, columns, rows in (
+    open_keys, loop_keys = table_columns(columns)
+    compact = columns is None
+    for title, table_spec, keys, rows in (
         (
             f"open loop (* best: fastest with accuracy error <= {tol:g} and objective within 1 %)",
-            OPEN_COLUMNS,
+            OPEN_TABLE,
+            open_keys,
             open_rows(doc, tol),
         ),
         (
-            "closed loop (* best: smallest p95 step time within 10 % of the best RMSE)",
-            LOOP_COLUMNS,
+            "closed loop (* best: smallest p95 step time within 10 % of the best RMSE)"
+            + (
+                "\nstep ms: median/p95, iter: median/max, misses: of the control period"
+                if compact
+                else ""
+            ),
+            LOOP_TABLE,
+            loop_keys,
             loop_rows(doc),
         ),
     ):
-        if not rows:
+        if not rows or not keys:
             continue
-        table = Table(title=title, title_justify="left", header_style="bold")
-        for col in columns:
+        index = {k: i for i, (k, _) in enumerate(table_spec)}
+        headers = dict(table_spec)
+        group_key = table_spec[1][0]
+        table = Table(
+            title=title,
+            title_justify="left",
+            header_style="bold",
+            box=box.SIMPLE_HEAD,
+            pad_edge=False,
+            collapse_padding=True,
+        )
+        for k in keys:
+            header = _SHORT[k][0] if compact and k in _SHORT else headers[k]
             table.add_column(
-                col,
-                justify="left" if col in ("problem", "scenario", "method") else "right",
-                no_wrap=col == "method",
+                header,
+                justify="left" if k in ("problem", "scenario", "method") else "right",
+                no_wrap=k != "method",  # a long method spec wraps rather than being cut
             )
         previous = None
         for row in rows:
-            if previous is not None and row[1] != previous:
-                table.add_section()
+            if row[1] != previous:
+                if previous is not None:
+                    table.add_section()
+                if group_key not in keys:  # the problem as a heading row
+                    heading = ["" for _ in keys]
+                    heading[keys.index("method") if "method" in keys else 0] = row[1]
+                    table.add_row(*map(escape, heading), style="bold")
             previous = row[1]
-            table.add_row(*map(escape, row), style="bold green" if row[0] == "*" else None)
+            cells = [row[index[k]] for k in keys]
+            if compact:
+                cells = [
+                    _SHORT[k][1](v) if k in _SHORT else v for k, v in zip(keys, cells, strict=True)
+                ]
+            table.add_row(*map(escape, cells), style="bold green" if row[0] == "*" else None)
         console.print(table)
 
 

@@ -339,6 +339,20 @@ def _bench_parser(sub) -> None:
     p.add_argument(
         "--tol", type=float, default=None, help="accuracy error a best cell may have (default 1e-2)"
     )
+    p.add_argument(
+        "--wide",
+        action="store_true",
+        help="print every column (the default table is a compact one that fits in 100 "
+        "columns; JSON, CSV and --report always have everything)",
+    )
+    p.add_argument(
+        "--columns",
+        metavar="A,B",
+        default=None,
+        help="print only these columns, by key: best, problem, scenario, method, N, ok, iter, "
+        "objective, viol, final_err, path_viol, accuracy, solve_ms, build_s, x_base, size, nnz, "
+        "rmse, cost, fail, step_ms, overhead_ms, misses",
+    )
     p.add_argument("--out", metavar="FILE", help="write the results (.json, and .csv next to it)")
     p.add_argument(
         "--report",

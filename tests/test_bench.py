@@ -9,7 +9,9 @@ every non-timing field, exactly.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
+import io
 import json
 import sys
 import time
@@ -44,20 +46,24 @@ def parse(argv: list[str]) -> argparse.Namespace:
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     start = time.perf_counter()
-    rc = bench(
-        [
-            "--quick",
-            "--jobs",
-            "2",
-            "--out",
-            str(out / "results.json"),
-            "--plot",
-            str(out / "results.png"),
-            "--report",
-            str(out / "results.md"),
-        ]
-    )
+    printed = io.StringIO()  # what a 100-column terminal gets (rich reads COLUMNS)
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(printed):
+        mp.setenv("COLUMNS", "100")
+        rc = bench(
+            [
+                "--quick",
+                "--jobs",
+                "2",
+                "--out",
+                str(out / "results.json"),
+                "--plot",
+                str(out / "results.png"),
+                "--report",
+                str(out / "results.md"),
+            ]
+        )
     elapsed = time.perf_counter() - start
+    (out / "printed.txt").write_text(printed.getvalue())
     return rc, elapsed, out, suite.load(out / "results.json")
 
 
@@ -89,6 +95,49 @@ def test_quick_runs_in_time_and_covers_the_matrix(quick):
     ):
         assert (out / name).stat().st_size > 0
     assert "| best |" in (out / "results.md").read_text()
+
+
+def test_quick_prints_compact_tables_that_fit_in_100_columns(quick):
+    printed = (quick[2] / "printed.txt").read_text()
+    lines = printed.splitlines()
+    assert "…" not in printed and max(map(len, lines)) <= 100
+    doc = quick[3]
+    # every cell has its row, under its problem's heading row, with its full method spec
+    for c in doc["cells"]:
+        assert any(c["spec"]["method"] in line.split() for line in lines), c["id"]
+    for problem in {c["spec"]["problem"] for c in doc["cells"]}:
+        assert problem in [line.strip() for line in lines]
+    header = next(w for w in map(str.split, lines) if w[:1] == ["method"] and "objective" in w)
+    assert header == [
+        "method",
+        "N",
+        "ok",
+        "iter",
+        "objective",
+        "accuracy",
+        "solve",
+        "ms",
+        "x",
+        "base",
+    ]
+
+
+def test_wide_and_selected_columns(quick):
+    from rich.console import Console
+
+    def printed(columns) -> str:
+        console = Console(width=400, record=True, file=io.StringIO())
+        report.print_tables(quick[3], console=console, columns=columns)
+        return console.export_text()
+
+    wide = printed("wide")
+    assert all(h in wide for h in ["nnz J/H", "vars/cons", "step ms med/p95/max", "build s"])
+    some = printed(["problem", "method", "nnz"])
+    header = next(line for line in some.splitlines() if "nnz" in line).split()
+    assert header == ["problem", "method", "nnz", "J/H"]
+    with pytest.raises(ValueError, match="unknown columns.*'nope'"):
+        report.table_columns(["nope"])
+    assert bench(["--quick", "--columns", "method,nope"]) == 2  # before any cell runs
 
 
 def test_quick_reproduces_the_reference_numbers(quick):
