@@ -31,6 +31,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
+from matplotlib.ticker import MaxNLocator
 
 from nmpc.mpc.plots import (
     check_trace,
@@ -61,7 +62,7 @@ KINDS: dict[str, tuple[str, list[str], list[str], int]] = {
     ),
 }
 
-_PATH, _REF, _PLAN, _OBST, _GATE = "C0", "0.25", "tab:orange", "0.55", "tab:purple"
+_PATH, _REF, _PLAN, _OBST, _GATE = "C0", "k", "tab:orange", "0.55", "tab:purple"
 
 
 @dataclass(frozen=True)
@@ -225,8 +226,10 @@ def _draw_topdown(
     track: Sequence[np.ndarray] | None = None,
     obstacles: Sequence[Sequence[float]] | None = None,
     horizons: int = 8,
+    legend_below: bool = False,
 ) -> None:
-    """The car's xy path, reference, predicted horizons, markers and scenery on ``ax``."""
+    """The xy path, reference, predicted horizons, markers and scenery on 'ax', at equal
+    scales; 'legend_below' puts the legend under a flat view instead of on it."""
     for k, line in enumerate(track or ()):
         pts = np.asarray(line, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
@@ -247,8 +250,6 @@ def _draw_topdown(
             )
         )
     ref = _ref_positions(trace, 2)
-    if ref is not None:
-        ax.plot(ref[:, 0], ref[:, 1], color=_REF, ls="--", lw=1.2, label="reference")
     for k, i in enumerate(_plan_steps(trace, horizons)):
         plan = trace.plans[i]
         ax.plot(
@@ -261,7 +262,9 @@ def _draw_topdown(
         )
         ax.plot(plan[0, 0], plan[0, 1], ".", color=_PLAN, ms=4)
     x = trace.x
-    ax.plot(x[:, 0], x[:, 1], color=_PATH, lw=1.8, label="path")
+    ax.plot(x[:, 0], x[:, 1], color=_PATH, lw=3.0, alpha=0.5, label="path")
+    if ref is not None:  # on top of the path, which would hide it where it tracks well
+        ax.plot(ref[:, 0], ref[:, 1], color=_REF, ls="--", lw=1.1, label="reference")
     failed, _ = failure_masks(trace)
     if failed.any():
         ax.plot(
@@ -279,7 +282,10 @@ def _draw_topdown(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8, framealpha=0.85)
+    if legend_below:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=8, fontsize=8)
+    else:
+        ax.legend(loc="best", fontsize=8, framealpha=0.85)
 
 
 def _equalish(ax: Axes, pts: np.ndarray, flattest: float = 0.25) -> None:
@@ -335,8 +341,6 @@ def _draw_3d(
         handles.append(Patch(facecolor=_OBST, alpha=0.5, edgecolor="0.45", label="obstacle"))
     for k, f in enumerate(frames):
         ax.plot(f[:, 0], f[:, 1], f[:, 2], color=_GATE, lw=2.5, label="gate" if k == 0 else None)
-    if ref is not None:
-        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=_REF, ls="--", lw=1.2, label="reference")
     steps = _plan_steps(trace, horizons)
     for k, i in enumerate(steps):
         plan = trace.plans[i, :, :3]
@@ -351,7 +355,13 @@ def _draw_3d(
         )
     if steps.size:
         extent.append(trace.plans[steps, :, :3].reshape(-1, 3))
-    ax.plot(x[:, 0], x[:, 1], x[:, 2], color=_PATH, lw=1.8, label="path")
+    # the path wide and translucent, the reference dashed on top of it: a path that tracks
+    # well would otherwise hide the reference (3-D axes draw in call order with
+    # computed_zorder off, not by depth)
+    ax.computed_zorder = False
+    ax.plot(x[:, 0], x[:, 1], x[:, 2], color=_PATH, lw=3.0, alpha=0.5, label="path")
+    if ref is not None:
+        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=_REF, ls="--", lw=1.1, label="reference")
     floor = np.vstack(extent)[:, 2].min()
     ax.plot(x[:, 0], x[:, 1], np.full(len(x), floor), color=_PATH, lw=0.8, alpha=0.25)
     failed, _ = failure_masks(trace)
@@ -363,6 +373,8 @@ def _draw_3d(
     ax.plot(*x[0], "o", color="tab:green", ms=8, mec="k", label="start")
     ax.plot(*x[-1], "s", color="tab:red", ms=7, mec="k", label="end")
     _equalish(ax, np.vstack(extent))
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # a short side keeps its labels apart
+        axis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -465,27 +477,68 @@ def summary_figure(
     d = KINDS[kind][3]
     controls = component_groups(trace.control_names, trace.u.shape[1] > 2, 4)
     rows = len(controls) + 2
-    fig = Figure(figsize=(15, 7.5), layout="constrained")
-    # an empty middle column keeps the 3-D view's z label off the time series
-    grid = fig.add_gridspec(rows, 3, width_ratios=[1.1, 0.08, 1])
-    view = fig.add_subplot(grid[:, 0], projection="3d" if d == 3 else None)
-    if d == 3:
-        _draw_3d(view, trace, **kw)
+    footprints = _footprints(kw.get("obstacles")) if d == 3 else []
+    flatness = _flatness(trace, kw) if d == 2 else 1.0
+    if flatness < 0.3:  # a long strip (a road): the view across the top, fitted to it
+        view_h = float(np.clip(14.0 * flatness, 1.2, 3.5))
+        fig = Figure(figsize=(15, view_h + 6.0), layout="constrained")
+        outer = fig.add_gridspec(2, 1, height_ratios=[view_h + 0.8, 6.0])
+        view = fig.add_subplot(outer[0])
+        _draw_topdown(view, trace, legend_below=True, **kw)
+        half = -(-rows // 2)
+        cells = outer[1].subgridspec(half, 2)
+        places = [cells[i % half, i // half] for i in range(rows)]
     else:
-        _draw_topdown(view, trace, **kw)
+        fig = Figure(figsize=(15, 7.5), layout="constrained")
+        # an empty middle column keeps the 3-D view's z label off the time series
+        grid = fig.add_gridspec(rows, 3, width_ratios=[1.1, 0.08, 1])
+        if footprints:  # the 3-D view above a top view at equal scales, with the obstacles
+            left = grid[:, 0].subgridspec(2, 1, height_ratios=[1.3, 1])
+            view = fig.add_subplot(left[0], projection="3d")
+            top = fig.add_subplot(left[1])
+            _draw_topdown(top, trace, obstacles=footprints, horizons=kw.get("horizons", 8))
+            top.set_title("top view (equal scales)", fontsize=10)
+        else:
+            view = fig.add_subplot(grid[:, 0], projection="3d" if d == 3 else None)
+        places = [grid[i, 2] for i in range(rows)]
+        if d == 3:
+            _draw_3d(view, trace, **kw)
+        else:
+            _draw_topdown(view, trace, **kw)
     view.set_title("3-D view" if d == 3 else "top view")
-    first = fig.add_subplot(grid[0, 2])
-    series = [first, *(fig.add_subplot(grid[i, 2], sharex=first) for i in range(1, rows))]
+    first = fig.add_subplot(places[0])
+    series = [first, *(fig.add_subplot(place, sharex=first) for place in places[1:])]
     _draw_error(first, trace, d, window)
     for ax, idx in zip(series[1:-1], controls, strict=True):
         draw_controls(ax, trace, idx)
     draw_solve_time(series[-1], trace)
+    bottom = {id(ax) for ax in series if ax.get_subplotspec().is_last_row()}
     for ax in series:
         ax.grid(True, alpha=0.3)
         ax.set_xlim(trace.t[0], trace.t[-1])
-        if ax is not series[-1]:
+        if id(ax) in bottom:
+            ax.set_xlabel("t [s]")
+        else:
             ax.tick_params(labelbottom=False)
-    series[-1].set_xlabel("t [s]")
     title = title or f"{kind}: {default_title(trace)}"
     fig.suptitle(title + (f"\n{trace.failure}" if trace.failure else ""), fontsize=11)
     return save(fig, path)
+
+
+def _footprints(obstacles: Sequence[object] | None) -> list[tuple[float, float, float]]:
+    """The drone obstacles seen from above: discs (cx, cy, r)."""
+    return [(*ob.center[:2], ob.radius) for ob in _solids(obstacles)]
+
+
+def _flatness(trace: Trace, kw: dict) -> float:
+    """The short side over the long side of what the top view shows (path, reference,
+    track, obstacles)."""
+    pts = [trace.x[:, :2]]
+    ref = _ref_positions(trace, 2)
+    pts += [] if ref is None else [ref]
+    pts += [np.asarray(line, dtype=float).reshape(-1, 2) for line in kw.get("track") or ()]
+    pts += [np.array([c - r, c + r]) for c, r in _discs(kw.get("obstacles"))]
+    xy = np.vstack(pts)
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    span = xy.max(axis=0) - xy.min(axis=0)
+    return float(span.min() / max(span.max(), 1e-9))

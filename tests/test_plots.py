@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 from nmpc.mpc.plots import component_groups, group_label, plot_trace, split_unit
 from nmpc.mpc.trace import Trace
@@ -233,6 +234,64 @@ def test_summary_figures(tmp_path):
         success=np.zeros(0, dtype=bool),
     )
     assert len(summary_figure(no_stats, "drone", None).axes) == 4
+
+
+def _reference_over_path(ax, path: np.ndarray, ref: np.ndarray) -> bool:
+    """Whether the reference is drawn after (on top of) the translucent path."""
+    lines = ax.get_lines()
+    labels = [line.get_label() for line in lines]
+    i, j = labels.index("path"), labels.index("reference")
+
+    def y(line) -> np.ndarray:
+        return line.get_data_3d()[1] if hasattr(line, "get_data_3d") else line.get_ydata()
+
+    assert np.array_equal(y(lines[i]), path) and np.array_equal(y(lines[j]), ref)
+    return j > i and lines[i].get_alpha() < 1 and lines[j].get_zorder() >= lines[i].get_zorder()
+
+
+def test_the_drone_view_shows_the_reference_and_obstacles_at_equal_scales(tmp_path):
+    tr = drone_trace()
+    pillar = {"center": (0.5, 0.0), "radius": 0.2, "z": (0.0, 2.0)}
+    fig = summary_figure(tr, "drone", tmp_path / "d.png", obstacles=[pillar])
+    view = next(ax for ax in fig.axes if ax.name == "3d")
+    assert not view.computed_zorder  # drawn in call order: the reference stays visible
+    assert _reference_over_path(view, tr.x[:, 1], tr.ref[:, 1])
+    top = next(ax for ax in fig.axes if ax.get_title().startswith("top view"))
+    assert len(fig.axes) == 5  # 3-D view, top view, error, thrusts, solve time
+    fig.canvas.draw()
+    # equal scales: a metre is as long across as up the page (the pillar is a circle)
+    (x0, y0), (x1, y1) = top.transData.transform([(0, 0), (1, 1)])
+    assert x1 - x0 == pytest.approx(y1 - y0, rel=1e-6)
+    disc = next(p for p in top.patches if isinstance(p, Circle))
+    assert tuple(disc.center) == (0.5, 0.0) and disc.radius == 0.2
+    assert _has_line(top, tr.x[:, 0], tr.x[:, 1])
+    _png(tmp_path / "d.png")
+
+
+def test_a_road_is_drawn_across_the_page_fitted_to_it(tmp_path):
+    """A 12 m road of 1.2 m: the top view spans the figure, at equal scales, and its
+    y-range is the road's, not a square box around it."""
+    K = 80
+    tr = car_trace(K=K)
+    x = np.zeros((K + 1, 4))
+    x[:, 0] = np.linspace(0.0, 12.0, K + 1)
+    x[:, 1] = 0.35 * np.exp(-((x[:, 0] - 5.0) ** 2))
+    tr = dataclasses.replace(tr, x=x, ref=np.column_stack([x[:, 0], 0 * x[:, 0]]), plans=None)
+    road = [np.array([[-1.0, y], [12.0, y]]) for y in (-0.3, 0.9)]
+    fig = summary_figure(tr, "car", tmp_path / "road.png", track=road, obstacles=[(5, 0, 0.2)])
+    fig.canvas.draw()
+    view = fig.axes[0]
+    assert view.get_title() == "top view"
+    box = view.get_position()
+    assert box.width > 0.9 and box.height < 0.3  # across the page, a strip
+    (x0, y0), (x1, y1) = view.transData.transform([(0, 0), (1, 1)])
+    assert x1 - x0 == pytest.approx(y1 - y0, rel=1e-6)
+    lo, hi = view.get_ylim()
+    print(f"\nroad strip y-range {hi - lo:.3g} m")
+    # the road is 1.2 m wide; the strip shows measured 1.55 m (margins), not ~13 m
+    assert hi - lo < 2.5 and lo <= -0.3 and hi >= 0.9
+    assert _reference_over_path(view, x[:, 1], 0 * x[:, 0])
+    _png(tmp_path / "road.png")
 
 
 def test_bad_input():
