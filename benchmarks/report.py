@@ -359,8 +359,24 @@ def method_colors(doc: dict) -> dict[str, tuple]:
     return colors
 
 
+_SUBS = ((1.0,), (1.0, 2.0, 5.0), (1.0, 2.0, 3.0, 5.0, 7.0), tuple(np.arange(1.0, 10.0)))
+
+
+def log_subs(lo: float, hi: float, least: int = 4) -> tuple[float, ...]:
+    """The sparsest of 1, (1, 2, 5), (1, 2, 3, 5, 7), 1..9 times 10^k that puts at least
+    'least' ticks in [lo, hi] (all nine for a range shorter than that)."""
+    lo, hi = max(min(lo, hi), 1e-300), max(lo, hi)
+    decades = np.arange(np.floor(np.log10(lo)) - 1, np.ceil(np.log10(hi)) + 1)
+    for subs in _SUBS:
+        ticks = np.outer(10.0**decades, subs).ravel()
+        if np.count_nonzero((ticks >= lo * (1 - 1e-9)) & (ticks <= hi * (1 + 1e-9))) >= least:
+            return subs
+    return _SUBS[-1]
+
+
 def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bool = True) -> None:
-    """Log axes labelled 1, 2, 5 x 10^k in plain numbers, small fonts, a light grid."""
+    """Log axes with at least four labelled ticks (1, 2, 5 x 10^k or denser as the range
+    needs, in plain numbers), small fonts, a light grid; call it once the limits are set."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     if logx:
@@ -370,11 +386,10 @@ def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bo
     plain = FuncFormatter(lambda v, _: f"{v:.3g}")
     for axis, log, lim in ((ax.xaxis, logx, ax.get_xlim()), (ax.yaxis, logy, ax.get_ylim())):
         if log:
-            decades = np.log10(max(lim) / max(min(lim), 1e-300))
-            subs = (1.0,) if decades > 2.5 else (1.0, 2.0, 5.0) if decades > 0.8 else None
-            axis.set_major_locator(
-                LogLocator(base=10, subs=subs or np.arange(1.0, 10.0), numticks=8)
-            )
+            subs = log_subs(*lim)
+            many = np.log10(max(lim) / max(min(lim), 1e-300)) > 8  # every other decade
+            axis.set_major_locator(LogLocator(base=10, subs=subs, numticks=6 if many else 40))
+            axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2.0, 10.0), numticks=40))
             axis.set_minor_formatter(NullFormatter())
         axis.set_major_formatter(plain)
     ax.set_title(title, fontsize=9)
@@ -461,22 +476,15 @@ def draw_closed_loop(ax, cells: list[dict], colors: dict, title: str, best: set[
             ax.scatter([x], [y], s=140, facecolors="none", edgecolors="k", lw=1.2, zorder=4)
         if m["failed_steps"]:
             ax.annotate(f"{m['failed_steps']} failed", (x, y), fontsize=6, color="r")
-    top = max(
-        [
-            c["metrics"]["tracking_rmse"]
-            for c in cells
-            if c["ok"] and c["metrics"].get("tracking_rmse") is not None
-        ],
-        default=1.0,
-    )
-    ax.set_ylim(0.0, 1.15 * top)
-    _style(
-        ax,
-        f"closed loop: {title}",
-        "step time [ms] (median, bar to p95)",
-        "tracking RMSE [m]",
-        logy=False,
-    )
+    rmse = [
+        c["metrics"]["tracking_rmse"]
+        for c in cells
+        if c["ok"] and (c["metrics"].get("tracking_rmse") or 0.0) > 0.0
+    ]
+    if rmse:  # log: RMSEs of 0.5 mm and 0.5 m in one panel (a linear axis puts most on zero)
+        ax.set_yscale("log")
+        ax.set_ylim(min(rmse) / 1.6, max(rmse) * 1.6)
+    _style(ax, f"closed loop: {title}", "step time [ms] (median, bar to p95)", "tracking RMSE [m]")
 
 
 def _legend(fig, colors: dict, doc: dict) -> None:

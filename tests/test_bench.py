@@ -140,6 +140,39 @@ def test_wide_and_selected_columns(quick):
     assert bench(["--quick", "--columns", "method,nope"]) == 2  # before any cell runs
 
 
+def test_plots_have_log_axes_with_enough_labelled_ticks(quick):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    doc = quick[3]
+    colors, best = report.method_colors(doc), report.best_ids(doc)
+    panels = [
+        (report.draw_pareto, cells, "open_loop")
+        for cells in report.groups(doc, "open_loop").values()
+    ]
+    panels += [
+        (report.draw_closed_loop, cells, "closed_loop")
+        for cells in report.groups(doc, "closed_loop").values()
+    ]
+    for draw, cells, _ in panels:
+        fig, ax = plt.subplots()
+        draw(ax, cells, colors, "t", best)
+        fig.canvas.draw()
+        for axis in (ax.xaxis, ax.yaxis):
+            assert axis.get_scale() == "log"  # the closed-loop RMSE as well
+            lo, hi = sorted(axis.get_view_interval())
+            shown = [
+                t for t in axis.get_major_ticks() if lo <= t.get_loc() <= hi and t.label1.get_text()
+            ]
+            assert len(shown) >= 4, (draw.__name__, [t.label1.get_text() for t in shown])
+        plt.close(fig)
+    # 2.2 .. 25 ms: 5, 10, 20 are three; 3, 5, 7, 10, 20 five
+    assert report.log_subs(2.2, 25.0) == (1.0, 2.0, 3.0, 5.0, 7.0)
+    assert report.log_subs(1e-8, 1.0) == (1.0,) and report.log_subs(4.0, 5.0)[-1] == 9.0
+
+
 def test_quick_reproduces_the_reference_numbers(quick):
     cells = {c["id"]: c for c in quick[3]["cells"]}
     # benchmarks/PROBLEMS.md states the references rounded: 53.6638 (to 1e-4, measured
