@@ -192,6 +192,13 @@ def _sim_parser(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulated seconds")
     p.add_argument("--video", metavar="FILE", default=None, help="write a video (.mp4 or .gif)")
     p.add_argument(
+        "--camera",
+        choices=("chase", "overview", "top"),
+        default="chase",
+        help="the video's view: chase (follows the vehicle), overview (the whole scene from "
+        "above at an angle) or top (straight down)",
+    )
+    p.add_argument(
         "--out", metavar="FILE", default=None, help="write the closed-loop trace (.npz or .csv)"
     )
     _alias(p, "--trace", "--out", "out", metavar="FILE")

@@ -173,7 +173,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     _check_paths(args)
     from .plots import summary_figure
     from .render import try_make_recorder
-    from .runner import ESTIMATOR_NAMES, run, video_callback
+    from .runner import ESTIMATOR_NAMES, LEGEND, run, scenario_camera, video_callback
     from .scenarios import DEFAULT_SCENARIO, Mismatch, build
 
     estimator = None if args.estimator == "none" else args.estimator
@@ -202,8 +202,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     recorder, why = None, ""
     stride = max(1, round(1.0 / (dt * TARGET_FPS)))
     if args.video:
+        scn.plant.reset(scn.x0)  # the start is in the fitted cameras' view
+        camera = scn.camera if args.camera == "chase" else scenario_camera(scn, args.camera)
         recorder, why = try_make_recorder(
-            scn.plant.model, args.video, camera=scn.camera, fps=1.0 / (dt * stride)
+            scn.plant.model, args.video, camera=camera, fps=1.0 / (dt * stride), legend=LEGEND
         )
     try:
         res = run(

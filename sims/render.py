@@ -154,6 +154,9 @@ class Recorder:
     ``fps``: video frame rate. ``shadowsize``: shadow map size, 0 for no shadows (clean shadows
     need about 2048 and cost more than half the frame rate on llvmpipe).
     ``max_geom``: scene capacity for model geoms plus overlay capsules.
+    'legend': (name, rgba) entries drawn as colour swatches with their names in the bottom
+    left corner of every frame; 'render' also takes a text readout for the top left corner.
+    Text is drawn with MuJoCo's own overlay (mjr_overlay, mjr_rectangle).
     """
 
     def __init__(
@@ -167,6 +170,7 @@ class Recorder:
         fps: float = 25.0,
         shadowsize: int = 0,
         max_geom: int = 10000,
+        legend: Sequence[tuple[str, tuple[float, float, float, float]]] = (),
     ) -> None:
         _check(model, path, camera, (width, height), fps)
         model.vis.quality.shadowsize = shadowsize
@@ -176,41 +180,103 @@ class Recorder:
         self.camera = camera
         self.fps = float(fps)
         self.path = None if path is None else Path(path)
+        self.legend = tuple(legend)
         self.frames_rendered = 0
         self.frames_written = 0
         self.render_seconds = 0.0
-        self._renderer = mujoco.Renderer(model, height, width, max_geom=max_geom)
-        self._video: _Video | None = None
-        if self.path is not None:
-            try:
-                self._video = _Video(self.path, self.fps)
-            except Exception:
-                self._renderer.close()
-                raise
+        # MuJoCo's own pipeline (what mujoco.Renderer does), kept open so that text can be
+        # drawn over the scene with mjr_overlay before the pixels are read
+        self._model = model
+        self._gl = mujoco.GLContext(width, height)
+        self._gl.make_current()
+        try:
+            self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+            self._option, self._perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
+            self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+            self._rect = mujoco.MjrRect(0, 0, width, height)
+            self._rgb = np.empty((height, width, 3), dtype=np.uint8)
+            self._camera = _camera(model, camera)
+            self._video = None if self.path is None else _Video(self.path, self.fps)
+        except Exception:
+            self._free()
+            raise
 
     @property
     def render_rate(self) -> float:
         """Average rendering speed so far in frames per second (0 before the first frame)."""
         return self.frames_rendered / self.render_seconds if self.render_seconds > 0 else 0.0
 
-    def render(self, data: mujoco.MjData, lines: Sequence[Overlay] = ()) -> np.ndarray:
-        """Render the current scene with overlays ``lines`` (polylines and solids); return an
-        (H, W, 3) uint8 image."""
+    def render(
+        self,
+        data: mujoco.MjData,
+        lines: Sequence[Overlay] = (),
+        readout: Sequence[tuple[str, str]] = (),
+    ) -> np.ndarray:
+        """Render the current scene with overlays 'lines' (polylines and solids), the legend
+        and the text 'readout' ((label, value) rows, top left); return an (H, W, 3) uint8
+        image."""
         start = time.perf_counter()
-        self._renderer.update_scene(data, camera=self.camera)
-        scene = self._renderer.scene
+        self._gl.make_current()
+        scene, context, rect = self._scene, self._context, self._rect
+        mujoco.mjv_updateScene(
+            self._model,
+            data,
+            self._option,
+            self._perturb,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL,
+            scene,
+        )
         for line in lines:
             self._draw(scene, line)
-        frame = self._renderer.render()
+        mujoco.mjr_render(rect, scene, context)
+        font, grid = mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos
+        if readout:
+            labels, values = ("\n".join(column) for column in zip(*readout, strict=True))
+            mujoco.mjr_overlay(font, grid.mjGRID_TOPLEFT, rect, labels, values, context)
+        if self.legend:
+            self._draw_legend()
+        mujoco.mjr_readPixels(self._rgb, None, rect, context)
+        frame = np.flipud(self._rgb).copy()  # OpenGL rows run bottom-up
         self.render_seconds += time.perf_counter() - start
         self.frames_rendered += 1
         return frame
 
-    def capture(self, data: mujoco.MjData, lines: Sequence[Overlay] = ()) -> np.ndarray:
+    def _draw_legend(self) -> None:
+        """A colour swatch and the name of each legend entry, bottom left, on dark rows."""
+        con = self._context
+        pitch, pad, swatch = con.charHeight + 6, 8, 24
+        width = (
+            3 * pad + swatch + max(sum(con.charWidth[ord(c)] for c in n) for n, _ in self.legend)
+        )
+        for k, (name, rgba) in enumerate(reversed(self.legend)):  # the first entry on top
+            row = mujoco.MjrRect(4, 4 + k * pitch, width, pitch)
+            # mjr_rectangle moves the viewport to its rectangle; mjr_text is placed in it
+            mujoco.mjr_rectangle(row, 0.1, 0.1, 0.1, 0.65)
+            mujoco.mjr_text(
+                mujoco.mjtFont.mjFONT_NORMAL.value,
+                name,
+                con,
+                (2 * pad + swatch) / width,
+                0.22,
+                1.0,
+                1.0,
+                1.0,
+            )
+            bar = mujoco.MjrRect(row.left + pad, row.bottom + pitch // 2 - 3, swatch, 6)
+            mujoco.mjr_rectangle(bar, *rgba[:3], 1.0)
+
+    def capture(
+        self,
+        data: mujoco.MjData,
+        lines: Sequence[Overlay] = (),
+        readout: Sequence[tuple[str, str]] = (),
+    ) -> np.ndarray:
         """Render a frame and append it to the video; return the frame."""
         if self._video is None:
             raise RuntimeError("this recorder has no video path (or is closed)")
-        frame = self.render(data, lines)
+        frame = self.render(data, lines, readout)
         self._video.append(frame)
         self.frames_written += 1
         return frame
@@ -225,10 +291,20 @@ class Recorder:
 
     def close(self) -> None:
         """Finish the video file and free the OpenGL context (safe to call twice)."""
-        if self._video is not None:
+        if getattr(self, "_video", None) is not None:
             self._video.close()
             self._video = None
-        self._renderer.close()
+        self._free()
+
+    def _free(self) -> None:
+        """Free the MuJoCo render context and the OpenGL context (once)."""
+        if getattr(self, "_context", None) is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
 
     def __enter__(self) -> Recorder:
         return self
@@ -279,6 +355,56 @@ class Recorder:
             )
             mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, line.width, a, b)
             scene.ngeom += 1
+
+
+def _camera(model: mujoco.MjModel, camera: str | int | mujoco.MjvCamera) -> mujoco.MjvCamera:
+    """An MjvCamera for a model camera's name or id, -1 (the default free camera) or an
+    MjvCamera (used as it is)."""
+    if isinstance(camera, mujoco.MjvCamera):
+        return camera
+    cam = mujoco.MjvCamera()
+    if isinstance(camera, str):
+        camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if camera == -1:
+        mujoco.mjv_defaultFreeCamera(model, cam)
+    else:
+        cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, camera
+    return cam
+
+
+#: the views of 'nmpc sim --camera': the model's chase camera, or a free camera fitted to
+#: the scene from above at an angle ('overview') or straight down ('top')
+VIEWS = ("chase", "overview", "top")
+
+
+def fitted_camera(
+    model: mujoco.MjModel, view: str, points: np.ndarray, aspect: float = 4 / 3
+) -> str | mujoco.MjvCamera:
+    """The camera of 'view' (see VIEWS): 'chase' is the model's camera of that name; the others
+    are free cameras aimed at the middle of 'points' (M, 3) from far enough that a sphere
+    around them (overview) or their xy box (top) fills the vertical field of view (the model's
+    free-camera fovy) of an image 'aspect' wide per unit of height."""
+    if view not in VIEWS:
+        raise ValueError(f"camera must be one of {VIEWS}, got {view!r}")
+    if view == "chase":
+        return "chase"
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(pts) == 0 or not np.all(np.isfinite(pts)):
+        raise ValueError("a fitted camera needs finite scene points (M, 3)")
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    half_fov = np.radians(model.vis.global_.fovy) / 2
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (lo + hi) / 2
+    if view == "overview":
+        radius = max(np.linalg.norm(hi - lo) / 2, 0.25)
+        cam.distance = 1.15 * radius / np.sin(half_fov)
+        cam.azimuth, cam.elevation = 120.0, -40.0
+    else:
+        half = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect, 0.25)
+        cam.distance = 1.15 * half / np.tan(half_fov) + (hi[2] - lo[2]) / 2
+        cam.azimuth, cam.elevation = 90.0, -90.0
+    return cam
 
 
 def try_make_recorder(

@@ -29,10 +29,12 @@ from nmpc.mpc import (
 )
 from nmpc.mpc.estimation import block_slices
 
-from .render import Overlay, Polyline, Recorder
-from .scenarios import Scenario, measured_states
+from .render import Overlay, Polyline, Recorder, fitted_camera
+from .scenarios import REFERENCE_RGBA, Scenario, measured_states
 
 _PLAN_RGBA = (1.0, 0.45, 0.05, 1.0)
+#: what the videos' legend names: the reference path and the predicted plan
+LEGEND = (("reference", REFERENCE_RGBA), ("plan", _PLAN_RGBA))
 #: the estimators 'nmpc sim --estimator' offers besides none
 ESTIMATOR_NAMES = ("ekf", "mhe")
 
@@ -248,13 +250,40 @@ def frame_overlays(scn: Scenario, plan: np.ndarray | None) -> list[Overlay]:
     return lines
 
 
+def scenario_camera(scn: Scenario, view: str) -> str | object:
+    """The camera of 'view' (chase, overview, top) for the scenario: a fitted one sees the
+    start, the reference path and the obstacles of the overlays."""
+    pts = [np.atleast_2d(scn.plant.true_state[scn.position])]
+    for ob in scn.overlays:
+        pts.append(ob.points if isinstance(ob, Polyline) else np.atleast_2d(ob.pos))
+    pts = [np.column_stack([p, np.zeros(len(p))]) if p.shape[1] == 2 else p for p in pts]
+    return fitted_camera(scn.plant.model, view, np.vstack(pts))
+
+
+def readout(i: int, scn: Scenario, ctrl: Controller) -> list[tuple[str, str]]:
+    """The video's text: time, speed, the last solve time, whether the step failed."""
+    x = scn.plant.true_state
+    speed = float(np.linalg.norm(x[scn.velocity])) if scn.velocity else float("nan")
+    last = ctrl.last
+    rows = [
+        ("t", f"{scn.plant.data.time:.2f} s"),
+        ("speed", f"{speed:.2f} m/s"),
+        ("solve", f"{1e3 * last.solve_time:.1f} ms"),
+    ]
+    if not last.success:
+        rows.append(("step", "FAILED, fallback" if last.fallback else "FAILED"))
+    return rows
+
+
 def video_callback(
     recorder: Recorder, stride: int = 1
 ) -> Callable[[int, Scenario, Controller], None]:
-    """A ``run`` callback capturing every ``stride``-th step with the plan and the overlays."""
+    """A 'run' callback capturing every 'stride'-th step with the plan, the overlays and the
+    readout (time, speed, solve time, failed steps)."""
 
     def capture(i: int, scn: Scenario, ctrl: Controller) -> None:
         if i % stride == 0:
-            recorder.capture(scn.plant.data, frame_overlays(scn, ctrl.last.plan_x))
+            lines = frame_overlays(scn, ctrl.last.plan_x)
+            recorder.capture(scn.plant.data, lines, readout(i, scn, ctrl))
 
     return capture

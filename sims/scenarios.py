@@ -43,7 +43,7 @@ from .render import Overlay, Polyline, Solid
 Signal = Callable[[np.ndarray], np.ndarray]
 
 _QUAD_KEYS = ("m", "arm", "J", "kappa", "g")
-_REF_RGBA = (0.1, 0.8, 0.3, 0.8)
+REFERENCE_RGBA = (0.1, 0.8, 0.3, 0.8)
 _EDGE_RGBA = (0.95, 0.95, 0.95, 1.0)
 #: points per reference polyline drawn into videos (every segment is a capsule to render)
 _OVERLAY_POINTS = 72
@@ -372,7 +372,7 @@ def drone_point(mismatch: Mismatch = Mismatch()) -> Scenario:
         3.0,
         _DRONE_DISTURBED,
         overlays=[
-            Polyline(np.array([start, goal]), _REF_RGBA, 0.004),
+            Polyline(np.array([start, goal]), REFERENCE_RGBA, 0.004),
             Solid("sphere", tuple(goal), (0.05,), (0.1, 0.8, 0.3, 0.35)),
         ],
         outcome=outcome,
@@ -422,7 +422,7 @@ def drone_figure8(mismatch: Mismatch = Mismatch(), period: float = 4.0) -> Scena
         [0, 1, 2],
         ramp,
         _DRONE_DISTURBED,
-        overlays=[Polyline(path, _REF_RGBA, 0.004)],
+        overlays=[Polyline(path, REFERENCE_RGBA, 0.004)],
         outcome=lambda t, x: {
             "max position error after the ramp [m]": float(
                 np.max(
@@ -476,7 +476,7 @@ def drone_obstacle(mismatch: Mismatch = Mismatch()) -> Scenario:
         _DRONE_DISTURBED,
         scenery={"obstacles": [{"center": tuple(pillar), "radius": radius, "z": (0.0, 2.0)}]},
         overlays=[
-            Polyline(np.array([start, goal]), _REF_RGBA, 0.004),
+            Polyline(np.array([start, goal]), REFERENCE_RGBA, 0.004),
             Solid("cylinder", (*pillar, 1.0), (radius, 1.0)),
         ],
         outcome=outcome,
@@ -704,7 +704,7 @@ def car_circle(mismatch: Mismatch = Mismatch(), R: float = 2.0, V: float = 1.5) 
         [0, 1],
         window,
         _CAR_DISTURBED,
-        overlays=[Polyline(path.polyline(0, path.length), _REF_RGBA, 0.01)],
+        overlays=[Polyline(path.polyline(0, path.length), REFERENCE_RGBA, 0.01)],
         outcome=_tracking_outcome(xr_fn, window),
         failure=_off_path(
             lambda x: np.hypot(x[:, 0], x[:, 1]) - R, 0.5, "off the track", "the circle"
@@ -774,7 +774,7 @@ def car_track(
             Polyline(path.polyline(0, lap, offset=w), _EDGE_RGBA, 0.012)
             for w in (-half_width, half_width)
         ]
-        + [Polyline(path.polyline(0, lap), _REF_RGBA, 0.006)],
+        + [Polyline(path.polyline(0, lap), REFERENCE_RGBA, 0.006)],
         outcome=outcome,
         failure=_off_path(
             lambda x: (
@@ -856,7 +856,7 @@ def car_lane_change(mismatch: Mismatch = Mismatch(), V: float = 1.5) -> Scenario
         overlays=[Polyline(e, _EDGE_RGBA, 0.012) for e in edges]
         + [
             Polyline(np.array([[-1.0, lane / 2], [end, lane / 2]]), (0.9, 0.8, 0.2, 0.8), 0.006),
-            Polyline(np.array([[-1.0, 0.0], [end, 0.0]]), _REF_RGBA, 0.006),
+            Polyline(np.array([[-1.0, 0.0], [end, 0.0]]), REFERENCE_RGBA, 0.006),
             Solid("cylinder", (*obstacle, 0.08), (radius, 0.08)),
         ],
         outcome=outcome,

@@ -289,3 +289,39 @@ def test_render_video_and_image(tmp_path):
     assert (car_pixels > 40).sum() > 200  # the car covers part of the image centre
     assert with_path[240, 320, 1] > 200 and empty[240, 320, 1] < 150  # the green path is drawn
     assert len(iio3.imread(tmp_path / "car.gif", index=None)) == 2
+
+
+def test_video_cameras_legend_and_readout():
+    from nmpc.sims.runner import LEGEND, scenario_camera
+    from nmpc.sims.scenarios import build
+
+    scn = build("drone", "figure8")
+    scn.plant.reset(scn.x0)
+    frames = {}
+    for view in ("chase", "overview", "top"):
+        camera = scn.camera if view == "chase" else scenario_camera(scn, view)
+        recorder, reason = try_make_recorder(scn.plant.model, camera=camera, legend=LEGEND)
+        if recorder is None:
+            pytest.skip(reason)
+        with recorder:
+            plain = recorder.render(scn.plant.data).astype(int)
+            ref = recorder.render(scn.plant.data, scn.overlays).astype(int)
+            text = recorder.render(scn.plant.data, scn.overlays, [("t", "1.00 s")]).astype(int)
+        assert plain.std() > 10  # not blank
+        frames[view] = ref
+        # the reference path (green) is drawn, and in the fitted views it is all in the frame
+        path = np.abs(ref - plain).max(axis=2) > 40
+        assert path.sum() > 300
+        if view != "chase":
+            border = np.r_[path[0], path[-1], path[:, 0], path[:, -1]]
+            assert not border.any(), view
+        # the readout changes only the top left corner; the legend is in every frame
+        changed = np.abs(text - ref).max(axis=2) > 40
+        rows, cols = np.nonzero(changed)
+        assert changed.sum() > 100 and rows.max() < 120 and cols.max() < 200
+        legend = plain[-60:, 10:40]  # the swatches: green above orange
+        assert legend[..., 1].max() > 180 and (legend[..., 0] - legend[..., 2]).max() > 150
+    for a, b in (("chase", "overview"), ("overview", "top"), ("chase", "top")):
+        assert np.abs(frames[a] - frames[b]).mean() > 10, (a, b)
+    with pytest.raises(ValueError, match="camera must be one of"):
+        scenario_camera(scn, "side")
