@@ -375,8 +375,13 @@ def _bench_parser(sub) -> None:
     )
     p.add_argument(
         "--address",
+        "--scheduler",
+        dest="address",
+        metavar="ADDRESS",
         default=None,
-        help="ray or dask cluster to use (default: a local single-node cluster)",
+        help="an existing cluster to run on: a dask scheduler (tcp://host:8786) or a ray head "
+        "(host:6379); default: a local cluster of --jobs worker processes, started and stopped "
+        "here",
     )
     p.set_defaults(func=_run_bench)
 

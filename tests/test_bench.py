@@ -315,14 +315,47 @@ def _small_matrix() -> list[dict]:
     )
 
 
-@pytest.mark.parametrize("executor", ["dask", "ray"])
-def test_distributed_executor_on_a_local_cluster(executor):
-    if executor == "ray":  # optional; dask[distributed] is in the test extra and must run
-        pytest.importorskip("ray")
+def test_dask_executor_on_a_local_cluster_of_two_worker_processes():
+    """The sweep on an existing distributed.LocalCluster (as on a cluster reached through
+    --scheduler ADDRESS): the cells run in both worker processes, not in this one, and the
+    document equals the serial run's on every non-timing field."""
+    import os
+
+    from distributed import Client, LocalCluster, get_task_stream
+
+    specs = suite.build_matrix(
+        ["bryson_denham"], ["multiple_shooting", "collocation:degree=3"], [10, 20], repeat=1
+    )  # four cells for two single-threaded workers: each takes some
+    local = suite.run_suite(specs)
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        pids = client.run(os.getpid)  # worker address -> process id
+        assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+        with get_task_stream(client) as stream:  # every task the scheduler ran, by worker
+            remote = suite.run_suite(
+                specs, jobs=2, executor="dask", address=cluster.scheduler_address
+            )
+        ran_on = {t["worker"] for t in stream.data if "run_cell" in str(t["key"])}
+    assert ran_on == set(pids)  # both workers took cells
+    assert remote["settings"]["executor"] == "dask"
+    assert len(remote["cells"]) == len(specs) == 4
+    assert suite.compare(local, remote, rtol=0.0, atol=0.0) == []
+    # the same through the command line's --scheduler (a local cluster here as well)
+    args = parse(["--problems", "bryson_denham", "--executor", "dask", "--scheduler", "tcp://h:1"])
+    assert args.address == "tcp://h:1"
+
+
+def test_ray_executor_on_a_local_cluster():
+    """Runs when Ray is installed (pip install 'nmpc[ray]'; it is not in the test extra)."""
+    pytest.importorskip("ray")
     specs = _small_matrix()
     local = suite.run_suite(specs)
-    remote = suite.run_suite(specs, jobs=2, executor=executor)
-    assert remote["settings"]["executor"] == executor
+    remote = suite.run_suite(specs, jobs=2, executor="ray")
+    assert remote["settings"]["executor"] == "ray"
     assert suite.compare(local, remote, rtol=0.0, atol=0.0) == []
 
 
