@@ -25,6 +25,7 @@ def test_the_gallery_has_the_issues_examples():
         "car_mujoco",
         "benchmark_readout",
         "custom_transcription",
+        "ekf_vs_mhe",
     }
     assert wanted <= set(NAMES)
 
