@@ -362,22 +362,23 @@ def method_colors(doc: dict) -> dict[str, tuple]:
 _SUBS = ((1.0,), (1.0, 2.0, 5.0), (1.0, 2.0, 3.0, 5.0, 7.0), tuple(np.arange(1.0, 10.0)))
 
 
-def log_subs(lo: float, hi: float, least: int = 4) -> tuple[float, ...]:
+def log_subs(lo: float, hi: float, least: int = 4) -> tuple[float, ...] | None:
     """The sparsest of 1, (1, 2, 5), (1, 2, 3, 5, 7), 1..9 times 10^k that puts at least
-    'least' ticks in [lo, hi] (all nine for a range shorter than that)."""
+    'least' ticks in [lo, hi]; None when even all nine do not (a range of a fraction of a
+    decade, which then gets evenly spaced plain ticks)."""
     lo, hi = max(min(lo, hi), 1e-300), max(lo, hi)
     decades = np.arange(np.floor(np.log10(lo)) - 1, np.ceil(np.log10(hi)) + 1)
     for subs in _SUBS:
         ticks = np.outer(10.0**decades, subs).ravel()
         if np.count_nonzero((ticks >= lo * (1 - 1e-9)) & (ticks <= hi * (1 + 1e-9))) >= least:
             return subs
-    return _SUBS[-1]
+    return None
 
 
 def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bool = True) -> None:
     """Log axes with at least four labelled ticks (1, 2, 5 x 10^k or denser as the range
     needs, in plain numbers), small fonts, a light grid; call it once the limits are set."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
     if logx:
         ax.set_xscale("log")
@@ -388,7 +389,10 @@ def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bo
         if log:
             subs = log_subs(*lim)
             many = np.log10(max(lim) / max(min(lim), 1e-300)) > 8  # every other decade
-            axis.set_major_locator(LogLocator(base=10, subs=subs, numticks=6 if many else 40))
+            if subs is None:  # a fraction of a decade: plain steps of 1, 2, 2.5 or 5 x 10^k
+                axis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+            else:
+                axis.set_major_locator(LogLocator(base=10, subs=subs, numticks=6 if many else 40))
             axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2.0, 10.0), numticks=40))
             axis.set_minor_formatter(NullFormatter())
         axis.set_major_formatter(plain)

@@ -170,7 +170,8 @@ def test_plots_have_log_axes_with_enough_labelled_ticks(quick):
         plt.close(fig)
     # 2.2 .. 25 ms: 5, 10, 20 are three; 3, 5, 7, 10, 20 five
     assert report.log_subs(2.2, 25.0) == (1.0, 2.0, 3.0, 5.0, 7.0)
-    assert report.log_subs(1e-8, 1.0) == (1.0,) and report.log_subs(4.0, 5.0)[-1] == 9.0
+    assert report.log_subs(1e-8, 1.0) == (1.0,) and report.log_subs(4.0, 9.5)[-1] == 9.0
+    assert report.log_subs(20.0, 45.0) is None  # 20, 30, 40 only: plain steps instead
 
 
 def test_quick_reproduces_the_reference_numbers(quick):
