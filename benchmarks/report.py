@@ -384,7 +384,7 @@ def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bo
         ax.set_xscale("log")
     if logy:
         ax.set_yscale("log")
-    plain = FuncFormatter(lambda v, _: f"{v:.3g}")
+    plain = FuncFormatter(lambda v, _: f"{v:.4g}")  # 2000 rather than 2e+03
     for axis, log, lim in ((ax.xaxis, logx, ax.get_xlim()), (ax.yaxis, logy, ax.get_ylim())):
         if log:
             subs = log_subs(*lim)
