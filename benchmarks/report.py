@@ -120,39 +120,71 @@ def _ms(v) -> str:
     return "-" if v is None else f"{1e3 * v:.3g}"
 
 
-OPEN_COLUMNS = [
-    "",
-    "problem",
-    "method",
-    "N",
-    "ok",
-    "iter",
-    "objective",
-    "viol",
-    "final err",
-    "path viol",
-    "solve ms ± iqr",
-    "build s",
-    "x base",
-    "vars/cons",
-    "nnz J/H",
+# (key, header) of every column; the terminal shows COMPACT_* by default (it fits in 100
+# columns), '--wide' all of them, '--columns' a selection by key; the markdown has all.
+OPEN_TABLE = [
+    ("best", ""),
+    ("problem", "problem"),
+    ("method", "method"),
+    ("N", "N"),
+    ("ok", "ok"),
+    ("iter", "iter"),
+    ("objective", "objective"),
+    ("viol", "viol"),
+    ("final_err", "final err"),
+    ("path_viol", "path viol"),
+    ("accuracy", "accuracy"),
+    ("solve_ms", "solve ms ± iqr"),
+    ("build_s", "build s"),
+    ("x_base", "x base"),
+    ("size", "vars/cons"),
+    ("nnz", "nnz J/H"),
 ]
-LOOP_COLUMNS = [
-    "",
-    "scenario",
-    "method",
-    "N",
-    "RMSE m",
-    "J_cl",
-    "fail/fb",
-    "viol",
-    "step ms med/p95/max",
-    "solve ms",
-    "overhead ms",
-    "iter med/max",
-    "misses",
-    "x base",
+LOOP_TABLE = [
+    ("best", ""),
+    ("scenario", "scenario"),
+    ("method", "method"),
+    ("N", "N"),
+    ("rmse", "RMSE m"),
+    ("cost", "J_cl"),
+    ("fail", "fail/fb"),
+    ("viol", "viol"),
+    ("step_ms", "step ms med/p95/max"),
+    ("solve_ms", "solve ms"),
+    ("overhead_ms", "overhead ms"),
+    ("iter", "iter med/max"),
+    ("misses", "misses"),
+    ("x_base", "x base"),
 ]
+OPEN_COLUMNS = [header for _, header in OPEN_TABLE]
+LOOP_COLUMNS = [header for _, header in LOOP_TABLE]
+COMPACT_OPEN = ("best", "method", "N", "ok", "iter", "objective", "accuracy", "solve_ms", "x_base")
+COMPACT_LOOP = ("best", "method", "N", "rmse", "fail", "step_ms", "iter", "misses", "x_base")
+#: shorter (header, cell) of a few columns in the compact table
+_SHORT = {
+    "solve_ms": ("solve ms", lambda v: v.split(" ± ")[0]),
+    "fail": ("fail", lambda v: v.split("/")[0]),
+    "step_ms": ("step ms", lambda v: "/".join(v.split("/")[:2])),
+    "iter": ("iter", lambda v: v),
+    "misses": ("misses", lambda v: v.split(" @ ")[0]),
+}
+
+
+def table_columns(columns: str | list[str] | None) -> tuple[list[str], list[str]]:
+    """The keys of the open- and closed-loop columns to print: None the compact default,
+    'wide' all of them, else a selection (keys of OPEN_TABLE or LOOP_TABLE, in their order)."""
+    open_keys, loop_keys = [k for k, _ in OPEN_TABLE], [k for k, _ in LOOP_TABLE]
+    if columns is None:
+        return list(COMPACT_OPEN), list(COMPACT_LOOP)
+    if columns == "wide":
+        return open_keys, loop_keys
+    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):
+        raise TypeError(f"columns must be None, 'wide' or a list of column keys, got {columns!r}")
+    unknown = [c for c in columns if c not in open_keys and c not in loop_keys]
+    if unknown or not columns:
+        known = list(dict.fromkeys(open_keys + loop_keys))
+        raise ValueError(f"unknown columns {unknown}; columns: {', '.join(known)}")
+    return [k for k in open_keys if k in columns], [k for k in loop_keys if k in columns]
 
 
 def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
@@ -180,6 +212,7 @@ def open_rows(doc: dict, tol: float = DEFAULT_TOL) -> list[list[str]]:
                     _g(m["constraint_violation"], ".1e"),
                     _g(m["final_error"], ".1e"),
                     _g(m["path_violation"], ".1e"),
+                    _g(accuracy(c), ".1e"),
                     f"{_ms(t['solve_time_median'])} ± {_ms(t['solve_time_iqr'])}",
                     _g(t["build_time"], ".2f"),
                     _g(t.get("vs_baseline"), ".2f"),
@@ -225,40 +258,75 @@ def loop_rows(doc: dict) -> list[list[str]]:
     return rows
 
 
-def print_tables(doc: dict, tol: float = DEFAULT_TOL, console=None) -> None:
-    """The open- and closed-loop tables in the terminal (rich)."""
+def print_tables(
+    doc: dict, tol: float = DEFAULT_TOL, console=None, columns: str | list[str] | None = None
+) -> None:
+    """The open- and closed-loop tables in the terminal (rich): the compact columns by
+    default (each problem a heading row), all with columns='wide', or the keys given (see
+    'table_columns')."""
+    from rich import box
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     console = console or Console()
-    for title, columns, rows in (
+    open_keys, loop_keys = table_columns(columns)
+    compact = columns is None
+    for title, table_spec, keys, rows in (
         (
             f"open loop (* best: fastest with accuracy error <= {tol:g} and objective within 1 %)",
-            OPEN_COLUMNS,
+            OPEN_TABLE,
+            open_keys,
             open_rows(doc, tol),
         ),
         (
-            "closed loop (* best: smallest p95 step time within 10 % of the best RMSE)",
-            LOOP_COLUMNS,
+            "closed loop (* best: smallest p95 step time within 10 % of the best RMSE)"
+            + (
+                "\nstep ms: median/p95, iter: median/max, misses: of the control period"
+                if compact
+                else ""
+            ),
+            LOOP_TABLE,
+            loop_keys,
             loop_rows(doc),
         ),
     ):
-        if not rows:
+        if not rows or not keys:
             continue
-        table = Table(title=title, title_justify="left", header_style="bold")
-        for col in columns:
+        index = {k: i for i, (k, _) in enumerate(table_spec)}
+        headers = dict(table_spec)
+        group_key = table_spec[1][0]
+        table = Table(
+            title=title,
+            title_justify="left",
+            header_style="bold",
+            box=box.SIMPLE_HEAD,
+            pad_edge=False,
+            collapse_padding=True,
+        )
+        for k in keys:
+            header = _SHORT[k][0] if compact and k in _SHORT else headers[k]
             table.add_column(
-                col,
-                justify="left" if col in ("problem", "scenario", "method") else "right",
-                no_wrap=col == "method",
+                header,
+                justify="left" if k in ("problem", "scenario", "method") else "right",
+                no_wrap=k != "method",  # a long method spec wraps rather than being cut
             )
         previous = None
         for row in rows:
-            if previous is not None and row[1] != previous:
-                table.add_section()
+            if row[1] != previous:
+                if previous is not None:
+                    table.add_section()
+                if group_key not in keys:  # the problem as a heading row
+                    heading = ["" for _ in keys]
+                    heading[keys.index("method") if "method" in keys else 0] = row[1]
+                    table.add_row(*map(escape, heading), style="bold")
             previous = row[1]
-            table.add_row(*map(escape, row), style="bold green" if row[0] == "*" else None)
+            cells = [row[index[k]] for k in keys]
+            if compact:
+                cells = [
+                    _SHORT[k][1](v) if k in _SHORT else v for k, v in zip(keys, cells, strict=True)
+                ]
+            table.add_row(*map(escape, cells), style="bold green" if row[0] == "*" else None)
         console.print(table)
 
 
@@ -293,22 +361,41 @@ def method_colors(doc: dict) -> dict[str, tuple]:
     return colors
 
 
+_SUBS = ((1.0,), (1.0, 2.0, 5.0), (1.0, 2.0, 3.0, 5.0, 7.0), tuple(np.arange(1.0, 10.0)))
+
+
+def log_subs(lo: float, hi: float, least: int = 4) -> tuple[float, ...] | None:
+    """The sparsest of 1, (1, 2, 5), (1, 2, 3, 5, 7), 1..9 times 10^k that puts at least
+    'least' ticks in [lo, hi]; None when even all nine do not (a range of a fraction of a
+    decade, which then gets evenly spaced plain ticks)."""
+    lo, hi = max(min(lo, hi), 1e-300), max(lo, hi)
+    decades = np.arange(np.floor(np.log10(lo)) - 1, np.ceil(np.log10(hi)) + 1)
+    for subs in _SUBS:
+        ticks = np.outer(10.0**decades, subs).ravel()
+        if np.count_nonzero((ticks >= lo * (1 - 1e-9)) & (ticks <= hi * (1 + 1e-9))) >= least:
+            return subs
+    return None
+
+
 def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bool = True) -> None:
-    """Log axes labelled 1, 2, 5 x 10^k in plain numbers, small fonts, a light grid."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    """Log axes with at least four labelled ticks (1, 2, 5 x 10^k or denser as the range
+    needs, in plain numbers), small fonts, a light grid; call it once the limits are set."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
     if logx:
         ax.set_xscale("log")
     if logy:
         ax.set_yscale("log")
-    plain = FuncFormatter(lambda v, _: f"{v:.3g}")
+    plain = FuncFormatter(lambda v, _: f"{v:.4g}")  # 2000 rather than 2e+03
     for axis, log, lim in ((ax.xaxis, logx, ax.get_xlim()), (ax.yaxis, logy, ax.get_ylim())):
         if log:
-            decades = np.log10(max(lim) / max(min(lim), 1e-300))
-            subs = (1.0,) if decades > 2.5 else (1.0, 2.0, 5.0) if decades > 0.8 else None
-            axis.set_major_locator(
-                LogLocator(base=10, subs=subs or np.arange(1.0, 10.0), numticks=8)
-            )
+            subs = log_subs(*lim)
+            many = np.log10(max(lim) / max(min(lim), 1e-300)) > 8  # every other decade
+            if subs is None:  # a fraction of a decade: plain steps of 1, 2, 2.5 or 5 x 10^k
+                axis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+            else:
+                axis.set_major_locator(LogLocator(base=10, subs=subs, numticks=6 if many else 40))
+            axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2.0, 10.0), numticks=40))
             axis.set_minor_formatter(NullFormatter())
         axis.set_major_formatter(plain)
     ax.set_title(title, fontsize=9)
@@ -395,22 +482,15 @@ def draw_closed_loop(ax, cells: list[dict], colors: dict, title: str, best: set[
             ax.scatter([x], [y], s=140, facecolors="none", edgecolors="k", lw=1.2, zorder=4)
         if m["failed_steps"]:
             ax.annotate(f"{m['failed_steps']} failed", (x, y), fontsize=6, color="r")
-    top = max(
-        [
-            c["metrics"]["tracking_rmse"]
-            for c in cells
-            if c["ok"] and c["metrics"].get("tracking_rmse") is not None
-        ],
-        default=1.0,
-    )
-    ax.set_ylim(0.0, 1.15 * top)
-    _style(
-        ax,
-        f"closed loop: {title}",
-        "step time [ms] (median, bar to p95)",
-        "tracking RMSE [m]",
-        logy=False,
-    )
+    rmse = [
+        c["metrics"]["tracking_rmse"]
+        for c in cells
+        if c["ok"] and (c["metrics"].get("tracking_rmse") or 0.0) > 0.0
+    ]
+    if rmse:  # log: RMSEs of 0.5 mm and 0.5 m in one panel (a linear axis puts most on zero)
+        ax.set_yscale("log")
+        ax.set_ylim(min(rmse) / 1.6, max(rmse) * 1.6)
+    _style(ax, f"closed loop: {title}", "step time [ms] (median, bar to p95)", "tracking RMSE [m]")
 
 
 def _legend(fig, colors: dict, doc: dict) -> None:

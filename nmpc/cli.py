@@ -204,6 +204,13 @@ def _sim_parser(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulated seconds")
     p.add_argument("--video", metavar="FILE", default=None, help="write a video (.mp4 or .gif)")
     p.add_argument(
+        "--camera",
+        choices=("chase", "overview", "top"),
+        default="chase",
+        help="the video's view: chase (follows the vehicle), overview (the whole scene from "
+        "above at an angle) or top (straight down)",
+    )
+    p.add_argument(
         "--out", metavar="FILE", default=None, help="write the closed-loop trace (.npz or .csv)"
     )
     _alias(p, "--trace", "--out", "out", metavar="FILE")
@@ -352,6 +359,20 @@ def _bench_parser(sub) -> None:
         "--tol", type=float, default=None, help="accuracy error a best cell may have (default 1e-2)"
     )
     p.add_argument(
+        "--wide",
+        action="store_true",
+        help="print every column (the default table is a compact one that fits in 100 "
+        "columns; JSON, CSV and --report always have everything)",
+    )
+    p.add_argument(
+        "--columns",
+        metavar="A,B",
+        default=None,
+        help="print only these columns, by key: best, problem, scenario, method, N, ok, iter, "
+        "objective, viol, final_err, path_viol, accuracy, solve_ms, build_s, x_base, size, nnz, "
+        "rmse, cost, fail, step_ms, overhead_ms, misses",
+    )
+    p.add_argument(
         "--out",
         metavar="FILE",
         help="write the results (.json, and .csv next to it); each cell is also appended to "
@@ -378,8 +399,13 @@ def _bench_parser(sub) -> None:
     )
     p.add_argument(
         "--address",
+        "--scheduler",
+        dest="address",
+        metavar="ADDRESS",
         default=None,
-        help="ray or dask cluster to use (default: a local single-node cluster)",
+        help="an existing cluster to run on: a dask scheduler (tcp://host:8786) or a ray head "
+        "(host:6379); default: a local cluster of --jobs worker processes, started and stopped "
+        "here",
     )
     p.set_defaults(func=_run_bench)
 

@@ -9,7 +9,9 @@ every non-timing field, exactly.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
+import io
 import json
 import sys
 import time
@@ -44,20 +46,24 @@ def parse(argv: list[str]) -> argparse.Namespace:
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     start = time.perf_counter()
-    rc = bench(
-        [
-            "--quick",
-            "--jobs",
-            "2",
-            "--out",
-            str(out / "results.json"),
-            "--plot",
-            str(out / "results.png"),
-            "--report",
-            str(out / "results.md"),
-        ]
-    )
+    printed = io.StringIO()  # what a 100-column terminal gets (rich reads COLUMNS)
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(printed):
+        mp.setenv("COLUMNS", "100")
+        rc = bench(
+            [
+                "--quick",
+                "--jobs",
+                "2",
+                "--out",
+                str(out / "results.json"),
+                "--plot",
+                str(out / "results.png"),
+                "--report",
+                str(out / "results.md"),
+            ]
+        )
     elapsed = time.perf_counter() - start
+    (out / "printed.txt").write_text(printed.getvalue())
     return rc, elapsed, out, suite.load(out / "results.json")
 
 
@@ -89,6 +95,83 @@ def test_quick_runs_in_time_and_covers_the_matrix(quick):
     ):
         assert (out / name).stat().st_size > 0
     assert "| best |" in (out / "results.md").read_text()
+
+
+def test_quick_prints_compact_tables_that_fit_in_100_columns(quick):
+    printed = (quick[2] / "printed.txt").read_text()
+    lines = printed.splitlines()
+    assert "…" not in printed and max(map(len, lines)) <= 100
+    doc = quick[3]
+    # every cell has its row, under its problem's heading row, with its full method spec
+    for c in doc["cells"]:
+        assert any(c["spec"]["method"] in line.split() for line in lines), c["id"]
+    for problem in {c["spec"]["problem"] for c in doc["cells"]}:
+        assert problem in [line.strip() for line in lines]
+    header = next(w for w in map(str.split, lines) if w[:1] == ["method"] and "objective" in w)
+    assert header == [
+        "method",
+        "N",
+        "ok",
+        "iter",
+        "objective",
+        "accuracy",
+        "solve",
+        "ms",
+        "x",
+        "base",
+    ]
+
+
+def test_wide_and_selected_columns(quick):
+    from rich.console import Console
+
+    def printed(columns) -> str:
+        console = Console(width=400, record=True, file=io.StringIO())
+        report.print_tables(quick[3], console=console, columns=columns)
+        return console.export_text()
+
+    wide = printed("wide")
+    assert all(h in wide for h in ["nnz J/H", "vars/cons", "step ms med/p95/max", "build s"])
+    some = printed(["problem", "method", "nnz"])
+    header = next(line for line in some.splitlines() if "nnz" in line).split()
+    assert header == ["problem", "method", "nnz", "J/H"]
+    with pytest.raises(ValueError, match="unknown columns.*'nope'"):
+        report.table_columns(["nope"])
+    assert bench(["--quick", "--columns", "method,nope"]) == 2  # before any cell runs
+
+
+def test_plots_have_log_axes_with_enough_labelled_ticks(quick):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    doc = quick[3]
+    colors, best = report.method_colors(doc), report.best_ids(doc)
+    panels = [
+        (report.draw_pareto, cells, "open_loop")
+        for cells in report.groups(doc, "open_loop").values()
+    ]
+    panels += [
+        (report.draw_closed_loop, cells, "closed_loop")
+        for cells in report.groups(doc, "closed_loop").values()
+    ]
+    for draw, cells, _ in panels:
+        fig, ax = plt.subplots()
+        draw(ax, cells, colors, "t", best)
+        fig.canvas.draw()
+        for axis in (ax.xaxis, ax.yaxis):
+            assert axis.get_scale() == "log"  # the closed-loop RMSE as well
+            lo, hi = sorted(axis.get_view_interval())
+            shown = [
+                t for t in axis.get_major_ticks() if lo <= t.get_loc() <= hi and t.label1.get_text()
+            ]
+            assert len(shown) >= 4, (draw.__name__, [t.label1.get_text() for t in shown])
+        plt.close(fig)
+    # 2.2 .. 25 ms: 5, 10, 20 are three; 3, 5, 7, 10, 20 five
+    assert report.log_subs(2.2, 25.0) == (1.0, 2.0, 3.0, 5.0, 7.0)
+    assert report.log_subs(1e-8, 1.0) == (1.0,) and report.log_subs(4.0, 9.5)[-1] == 9.0
+    assert report.log_subs(20.0, 45.0) is None  # 20, 30, 40 only: plain steps instead
 
 
 def test_quick_reproduces_the_reference_numbers(quick):
@@ -233,14 +316,47 @@ def _small_matrix() -> list[dict]:
     )
 
 
-@pytest.mark.parametrize("executor", ["dask", "ray"])
-def test_distributed_executor_on_a_local_cluster(executor):
-    if executor == "ray":  # optional; dask[distributed] is in the test extra and must run
-        pytest.importorskip("ray")
+def test_dask_executor_on_a_local_cluster_of_two_worker_processes():
+    """The sweep on an existing distributed.LocalCluster (as on a cluster reached through
+    --scheduler ADDRESS): the cells run in both worker processes, not in this one, and the
+    document equals the serial run's on every non-timing field."""
+    import os
+
+    from distributed import Client, LocalCluster, get_task_stream
+
+    specs = suite.build_matrix(
+        ["bryson_denham"], ["multiple_shooting", "collocation:degree=3"], [10, 20], repeat=1
+    )  # four cells for two single-threaded workers: each takes some
+    local = suite.run_suite(specs)
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        pids = client.run(os.getpid)  # worker address -> process id
+        assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+        with get_task_stream(client) as stream:  # every task the scheduler ran, by worker
+            remote = suite.run_suite(
+                specs, jobs=2, executor="dask", address=cluster.scheduler_address
+            )
+        ran_on = {t["worker"] for t in stream.data if "run_cell" in str(t["key"])}
+    assert ran_on == set(pids)  # both workers took cells
+    assert remote["settings"]["executor"] == "dask"
+    assert len(remote["cells"]) == len(specs) == 4
+    assert suite.compare(local, remote, rtol=0.0, atol=0.0) == []
+    # the same through the command line's --scheduler (a local cluster here as well)
+    args = parse(["--problems", "bryson_denham", "--executor", "dask", "--scheduler", "tcp://h:1"])
+    assert args.address == "tcp://h:1"
+
+
+def test_ray_executor_on_a_local_cluster():
+    """Runs when Ray is installed (pip install 'nmpc[ray]'; it is not in the test extra)."""
+    pytest.importorskip("ray")
     specs = _small_matrix()
     local = suite.run_suite(specs)
-    remote = suite.run_suite(specs, jobs=2, executor=executor)
-    assert remote["settings"]["executor"] == executor
+    remote = suite.run_suite(specs, jobs=2, executor="ray")
+    assert remote["settings"]["executor"] == "ray"
     assert suite.compare(local, remote, rtol=0.0, atol=0.0) == []
 
 
