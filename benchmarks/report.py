@@ -392,7 +392,9 @@ def _style(ax, title: str, xlabel: str, ylabel: str, logx: bool = True, logy: bo
             subs = log_subs(*lim)
             many = np.log10(max(lim) / max(min(lim), 1e-300)) > 8  # every other decade
             if subs is None:  # a fraction of a decade: plain steps of 1, 2, 2.5 or 5 x 10^k
-                axis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]))
+                axis.set_major_locator(
+                    MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10], min_n_ticks=4)
+                )
             else:
                 axis.set_major_locator(LogLocator(base=10, subs=subs, numticks=6 if many else 40))
             axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2.0, 10.0), numticks=40))
