@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.transcription.nlp import check_state
+from nmpc.ocp.validate import finite_vector
 
 from .controller import Controller
 from .discrete import model_dynamics, sampled_model
@@ -79,7 +79,7 @@ class DelayCompensation(Controller):
         self.nx, self.nu, self.dt = controller.nx, controller.nu, controller.dt
         self.delay, self.delay_time, self.computation = int(delay), float(delay_time), computation
         self.params = dict(params if params is not None else getattr(controller, "params", {}))
-        self.u0 = prob.u_guess if u0 is None else check_state(u0, self.nu, "u0")
+        self.u0 = prob.u_guess if u0 is None else finite_vector(u0, "u0", self.nu)
         self._F = sampled_model(model_dynamics(prob), substeps)
         self.substeps = int(substeps)
         self.reset()
@@ -131,7 +131,7 @@ class DelayCompensation(Controller):
 
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Predict the state at t + tau over the buffer; solve the inner controller there."""
-        x = check_state(x, self.nx, "measured state")
+        x = finite_vector(x, "measured state", self.nx)
         tau = self.tau()
         xp = self.predict(x, float(t), tau, params) if tau > 0 else x
         start = time.perf_counter()

@@ -23,8 +23,8 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.ocp.validate import finite_vector
 from nmpc.transcription.base import parse_spec, registered
-from nmpc.transcription.nlp import check_state
 
 ESTIMATORS: dict[str, type[Estimator]] = {}
 
@@ -182,7 +182,7 @@ class EstimationModel:
 
     def output(self, x: np.ndarray) -> np.ndarray:
         """y = h(x, p) at a state x of the plant, with the nominal parameters."""
-        return np.array(self._output(check_state(x, self.nx, "plant state"))).ravel()
+        return np.array(self._output(finite_vector(x, "plant state", self.nx))).ravel()
 
     def state(self, z: np.ndarray) -> np.ndarray:
         """The OCP's states x of an estimate z."""
@@ -237,7 +237,7 @@ class Estimator(ABC):
         """The prior N([x0; d0], P0) at t0 (d0 default: the parameters' values)."""
         m = self.model
         d = m.d0 if d0 is None else _vector(d0, m.nd, m.d0, "d0")
-        self.z = np.concatenate([check_state(x0, m.nx, "x0"), d])
+        self.z = np.concatenate([finite_vector(x0, "x0", m.nx), d])
         self.P = np.diag(self.initial_std**2) if P0 is None else np.array(P0, dtype=float)
         if self.P.shape != (m.nz, m.nz):
             raise ValueError(f"P0 must be {m.nz} x {m.nz}, got {self.P.shape}")
@@ -247,7 +247,7 @@ class Estimator(ABC):
     def _inputs(self, y, u, t: float) -> tuple[np.ndarray, np.ndarray | None, float]:
         """Checked (y, u, h): h = t - the previous time, u None when nothing is predicted."""
         m = self.model
-        y = check_state(y, m.ny, "measurement y")
+        y = finite_vector(y, "measurement y", m.ny)
         h = float(t) - self.t
         if h < -1e-12:
             raise ValueError(f"update at t = {t} is before the previous one at {self.t}")
@@ -257,7 +257,7 @@ class Estimator(ABC):
             return y, None, 0.0
         if u is None and m.nu:
             raise ValueError(f"update at t = {t} needs the command u that acted since {self.t}")
-        u = check_state(np.zeros(0) if u is None else u, m.nu, "command u")
+        u = finite_vector(np.zeros(0) if u is None else u, "command u", m.nu)
         return y, u, h
 
     @abstractmethod

@@ -27,11 +27,10 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP
+from nmpc.ocp.validate import finite_vector, flag
 from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.codegen import compiled_function
 from nmpc.transcription.integrators import as_integrator
-from nmpc.transcription.nlp import check_state
-from nmpc.transcription.solvers import check_flag
 
 from .controller import Controller, StepInfo
 
@@ -73,7 +72,7 @@ class ILQR(Controller):
         compiled: bool = False,
     ) -> None:
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
-        compiled = check_flag(compiled, "compiled")
+        compiled = flag(compiled, "compiled")
         if prob.free_final_time:
             raise ValueError("iLQR needs a fixed horizon")
         if prob.h.numel_out(0) or prob.e.numel_out(0):
@@ -244,7 +243,7 @@ class ILQR(Controller):
 
     def plan(self, x0, t0: float = 0.0, U0: np.ndarray | None = None) -> ILQRResult:
         """Minimise the discrete cost from x0, starting from the controls U0 (N, nu)."""
-        x0 = check_state(x0, self.nx, "initial state")
+        x0 = finite_vector(x0, "initial state", self.nx)
         N = self.N
         ro, it = self._rollout, self._iterate
         R, RT = self._references(t0)

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.transcription.nlp import check_state
+from nmpc.ocp.validate import finite_vector
 
 from .controller import Controller, StepInfo
 
@@ -197,8 +197,8 @@ class LQR(Controller):
     @classmethod
     def from_ocp(cls, ocp, target, dt: float, kind: str = "discrete", params=None) -> LQR:
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
-        x_ref = check_state(target[0], prob.nx, "target state")
-        u_ref = check_state(target[1], prob.nu, "target control")
+        x_ref = finite_vector(target[0], "target state", prob.nx)
+        u_ref = finite_vector(target[1], "target control", prob.nu)
         lin = linearize(prob, x_ref, u_ref, params)
         bounds = dict(u_lb=prob.u_lb, u_ub=prob.u_ub)
         if kind == "continuous":
@@ -227,7 +227,7 @@ class LQR(Controller):
         raise ValueError(f"kind must be 'continuous', 'discrete' or 'finite', got {kind!r}")
 
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
-        x = check_state(x, self.nx, "measured state")
+        x = finite_vector(x, "measured state", self.nx)
         K = self.K if self.schedule is None else self.schedule.gain(t - self.t0)
         u = self.u_ref - K @ (x - self.x_ref)
         return np.clip(u, self.u_lb, self.u_ub)

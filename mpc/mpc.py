@@ -23,11 +23,11 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.ocp.validate import finite_vector, flag, optional, positive, real
 from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.guess import initial_guess
-from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
+from nmpc.transcription.nlp import NLP, nlp_parameters
 from nmpc.transcription.solve import configure
-from nmpc.transcription.solvers import check_flag
 
 from .controller import Controller, StepInfo
 from .lqr import discrete_lqr, linearize
@@ -72,6 +72,13 @@ class MPC(Controller):
         verbose: bool = False,
         **method_options,
     ) -> None:
+        if not isinstance(ocp, (OCP, CompiledOCP)):
+            raise TypeError(f"ocp must be an OCP, got {type(ocp).__name__}")
+        dt = optional(positive, dt, "dt")
+        warm_start = flag(warm_start, "warm_start")
+        terminal_set = optional(positive, terminal_set, "terminal_set")
+        if params is not None and not isinstance(params, dict):
+            raise TypeError(f"params must be a dict of parameter values, got {params!r}")
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
         if not prob.x0_parametric:
             raise ValueError(
@@ -86,10 +93,8 @@ class MPC(Controller):
         self.method, spec = configure(method, N, solver, options, method_options)
         self.method = self.method.for_mpc()
         limits = spec.limit_options(max_iter, max_time)
-        compiled = check_flag(compiled, "compiled")
+        compiled = flag(compiled, "compiled")
         if dt is not None:
-            if not dt > 0:
-                raise ValueError(f"dt must be positive, got {dt}")
             if "grid" in method_options or getattr(self.method, "_grid", None) is not None:
                 raise ValueError("give dt for a uniform grid, or a grid and the OCP's horizon")
             prob = dataclasses.replace(prob, time=self.method.N * float(dt))
@@ -120,8 +125,8 @@ class MPC(Controller):
             raise ValueError(f"terminal_cost must be None or 'lqr', got {kind!r}")
         if target is None:
             raise ValueError("terminal ingredients need target=(x_ref, u_ref)")
-        x_ref = check_state(target[0], prob.nx, "target state")
-        u_ref = check_state(target[1], prob.nu, "target control")
+        x_ref = finite_vector(target[0], "target state", prob.nx)
+        u_ref = finite_vector(target[1], "target control", prob.nu)
         dt = float(self.method.grid[1]) * float(prob.time)
         lin = linearize(prob, x_ref, u_ref, self.params)
         Ad, Bd, Qd, Rd, Sd = lin.discrete(dt)
@@ -192,12 +197,14 @@ class MPC(Controller):
         if type(x) is np.ndarray and x.shape == self._x_shape and x.dtype == np.float64:
             if math.isfinite(x.sum()):  # one reduction on the fast path
                 return x
-        return check_state(x, self.nx, "measured state")
+        return finite_vector(x, "measured state", self.nx)
 
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Solve from the measured state 'x' at time 't'; return the first control."""
         x = self._measured(x)
-        p = self.parameters(x, float(t), params)
+        if type(t) is not float or not math.isfinite(t):
+            t = real(t, "t")
+        p = self.parameters(x, t, params)
         b = self._b
         if self._accepted is not None and self.warm_start:
             self._shift.run()  # the last solution shifted, x0 written: in the solver's buffers

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP
-from nmpc.transcription.nlp import check_state
+from nmpc.ocp.validate import finite_vector
 
 
 class Plant(ABC):
@@ -99,7 +99,7 @@ class ModelPlant(Plant):
         self._t = 0.0
 
     def reset(self, x0: np.ndarray, t0: float = 0.0) -> np.ndarray:
-        self._x = check_state(x0, self.nx, "plant state").copy()
+        self._x = finite_vector(x0, "plant state", self.nx).copy()
         self._t = float(t0)
         return self.state
 
@@ -112,7 +112,7 @@ class ModelPlant(Plant):
         return self._t
 
     def apply(self, u: np.ndarray, dt: float) -> np.ndarray:
-        u = np.clip(check_state(u, self.nu, "control"), self.prob.u_lb, self.prob.u_ub)
+        u = np.clip(finite_vector(u, "control", self.nu), self.prob.u_lb, self.prob.u_ub)
         x = self._step(self._x, u, self._t, float(dt))
         if np.any(self.noise_std):
             x = x + self.noise_std * np.sqrt(dt) * self.rng.standard_normal(self.nx)

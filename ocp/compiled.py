@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from . import validate
 from .problem import OCP, CompiledOCP, FreeTime
 
 
@@ -28,6 +29,7 @@ def compile_ocp(ocp: OCP) -> CompiledOCP:
     """
     if not ocp.states:
         raise ValueError(f"OCP {ocp.name!r} declares no states: use ocp.state(...)")
+    validate.real(ocp.t0, "ocp.t0")
     if ocp.f is None:
         raise ValueError(f"OCP {ocp.name!r} has no dynamics: call ocp.dynamics(f)")
     if ocp.f.numel() != ocp.nx:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from . import validate
 from .signals import Signal, as_signal
 
 ArrayLike = float | Sequence[float] | np.ndarray
@@ -104,24 +105,10 @@ def _as_expr(value, what: str) -> ca.SX:
 
 
 def _as_vector(value: ArrayLike | None, n: int, default: float, what: str) -> np.ndarray:
-    """Broadcast a scalar or check a vector of length ``n``; reject NaN."""
+    """A finite vector of length n (a scalar broadcast), or the default where value is None."""
     if value is None:
         return np.full(n, default, dtype=float)
-    arr = np.asarray(value, dtype=float).ravel()
-    if arr.size == 1:
-        arr = np.full(n, float(arr[0]))
-    if arr.size != n:
-        raise ValueError(f"{what}: expected {n} values, got {arr.size}")
-    if np.isnan(arr).any():
-        raise ValueError(f"{what}: contains NaN")
-    return arr
-
-
-def _check_bounds(lb: np.ndarray, ub: np.ndarray, what: str) -> None:
-    bad = np.flatnonzero(lb > ub)
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(f"infeasible bounds on {what}[{i}]: lb = {lb[i]} > ub = {ub[i]}")
+    return validate.vector(value, what, n, broadcast=True)
 
 
 @dataclass(frozen=True)
@@ -217,8 +204,7 @@ def _constraint(value, lb, ub, default: tuple[float, float], what: str):
         _reject_logic(e, what)
         n = e.numel()
         rows = None
-        lo = _as_vector(value.lb, n, -np.inf, f"{what} lb")
-        hi = _as_vector(value.ub, n, np.inf, f"{what} ub")
+        lo, hi = validate.bounds(value.lb, value.ub, what, n)
     else:
         e = ca.densify(ca.vec(_as_expr(value, what)))
         tops = [e[i].op() in _LOGIC_OPS for i in range(e.numel())]
@@ -236,11 +222,10 @@ def _constraint(value, lb, ub, default: tuple[float, float], what: str):
         else:
             _reject_logic(e, what)
             n = e.numel()
-            lo = _as_vector(lb, n, default[0], f"{what} lb")
-            hi = _as_vector(ub, n, default[1], f"{what} ub")
+            lo, hi = validate.bounds(lb, ub, what, n, default)
     if comparison and (lb is not None or ub is not None):
         raise ValueError(f"{what}: a comparison states its own bounds; do not pass lb or ub")
-    return ca.vec(e), lo, hi
+    return ca.vec(e), *validate.bounds(lo, hi, what, lo.size)
 
 
 def _time_guess(lb: float, ub: float) -> float:
@@ -301,23 +286,19 @@ class OCP:
         labels=None,
         guess_in: str = "t",
     ) -> ca.SX:
-        if not isinstance(name, str) or not name.isidentifier():
+        if not validate.text(name, "variable name").isidentifier():
             raise ValueError(f"variable name must be an identifier, got {name!r}")
         if name in ("t", "T"):
             raise ValueError(f"{name!r} is reserved for time (ocp.t) and the final time (ocp.T)")
-        if guess_in not in ("t", "tau"):
-            raise ValueError(f"{name}: guess_in must be 't' or 'tau', got {guess_in!r}")
+        validate.choice(guess_in, f"{name} guess_in", ("t", "tau"))
         taken = {v.name for v in self.states + self.controls + self.parameters + self.references}
         if name in taken:
             raise ValueError(f"a variable named {name!r} is already declared")
-        if not isinstance(size, (int, np.integer)) or size < 1:
-            raise ValueError(f"{name}: size must be a positive integer, got {size!r}")
-        lb_a = _as_vector(lb, size, -np.inf, f"{name} lower bound")
-        ub_a = _as_vector(ub, size, np.inf, f"{name} upper bound")
-        _check_bounds(lb_a, ub_a, name)
+        size = validate.integer(size, f"{name} size", minimum=1)
+        lb_a, ub_a = validate.bounds(lb, ub, name, size)
         sc = _as_vector(scale, size, 1.0, f"{name} scale")
         if (sc <= 0).any():
-            raise ValueError(f"{name}: scales must be positive")
+            raise ValueError(f"{name} scale must be positive, got {sc}")
         if callable(guess) and kind is not self.states:
             raise TypeError(
                 f"{name}: a control guess at declaration is a constant; give a trajectory at "
@@ -465,17 +446,18 @@ class OCP:
         Any other use of a comparison or logic node is a ValueError. A soft constraint is
         relaxed by slacks s >= 0 with the exact L1 penalty weight * s.
         """
-        what = f"path constraint {name or len(self.path)}"
+        what = f"path constraint {validate.text(name, 'path constraint name') or len(self.path)}"
+        soft = validate.flag(soft, f"{what} soft")
+        weight = validate.positive(weight, f"{what} weight")
         e, lo, hi = _constraint(h, lb, ub, (-np.inf, 0.0), what)
-        _check_bounds(lo, hi, what)
-        self.path.append(Constraint(e, lo, hi, soft, float(weight), name))
+        self.path.append(Constraint(e, lo, hi, soft, weight, name))
 
     def initial_state(self, value: ArrayLike | None = None) -> None:
         """Fix x(t0) = value, or (value None) make x0 a parameter given at solve time."""
         if value is None:
             self.x0, self.x0_parametric = None, True
         else:
-            self.x0 = _as_vector(value, self.nx, 0.0, "initial state")
+            self.x0 = validate.vector(value, "initial state", self.nx, broadcast=True)
             self.x0_parametric = False
 
     def final_constraint(self, e, lb=None, ub=None) -> None:
@@ -483,7 +465,6 @@ class OCP:
         comparison as 'path_constraint' takes it ('x[0] >= 1', 'bounded(0, x[1], 2)')."""
         what = "final constraint"
         ex, lo, hi = _constraint(e, lb, ub, (0.0, 0.0), what)
-        _check_bounds(lo, hi, what)
         self.final.append(Constraint(ex, lo, hi))
 
     def final_state(self, value, mask: ArrayLike | None = None) -> None:
@@ -496,7 +477,7 @@ class OCP:
         if len(items) == 1 and n > 1:
             items = items * n
         if len(items) != n:
-            raise ValueError(f"final state: expected {n} values, got {len(items)}")
+            raise ValueError(f"final state must have {n} entries, got {len(items)}")
         fixed = np.array([v is not None for v in items])
         if mask is not None:
             m = np.asarray(mask)
@@ -513,9 +494,7 @@ class OCP:
 
     def horizon(self, T: float) -> None:
         """A fixed horizon of ``T`` seconds."""
-        if not np.isfinite(T) or T <= 0:
-            raise ValueError(f"horizon must be a positive finite time, got {T}")
-        self.time = float(T)
+        self.time = validate.positive(T, "horizon T")
 
     def free_time(self, lb: float, ub: float = np.inf, guess: float | None = None) -> None:
         """A free final time T with ``lb <= T <= ub`` (ub may be inf).
@@ -523,9 +502,11 @@ class OCP:
         The default guess is sqrt(lb ub), the middle of the bounds on a log scale (1 for
         [1e-3, 1e3]), or max(1, 2 lb) when T is unbounded above; minimize_time shares it.
         """
-        if not (np.isfinite(lb) and 0 < lb <= ub):
+        lb = validate.positive(lb, "free time lb")
+        ub = validate.positive(ub, "free time ub", finite=False)
+        if lb > ub:
             raise ValueError(f"free time bounds must satisfy 0 < lb <= ub, got [{lb}, {ub}]")
-        g = _time_guess(float(lb), float(ub)) if guess is None else float(guess)
+        g = _time_guess(lb, ub) if guess is None else validate.positive(guess, "free time guess")
         if not (lb <= g <= ub and np.isfinite(g)):
             raise ValueError(f"free time guess {g} outside its bounds [{lb}, {ub}]")
         self.time = FreeTime(float(lb), float(ub), g)
@@ -537,7 +518,7 @@ class OCP:
         parameter as a sensor offset); 'std' is in the units of h, a scalar or one per entry.
         Estimators select measurements by 'name'.
         """
-        if not isinstance(name, str) or not name.isidentifier():
+        if not validate.text(name, "measurement name").isidentifier():
             raise ValueError(f"measurement name must be an identifier, got {name!r}")
         if name in {m.name for m in self.measurements}:
             raise ValueError(f"a measurement named {name!r} is already declared")

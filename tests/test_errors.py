@@ -34,7 +34,7 @@ def test_dynamics_of_wrong_shape():
 
 def test_initial_state_of_wrong_shape():
     ocp, x, u = small()
-    with pytest.raises(ValueError, match="initial state: expected 2 values, got 3"):
+    with pytest.raises(ValueError, match="initial state must have 2 entries, got 3"):
         ocp.initial_state([1, 2, 3])
 
 

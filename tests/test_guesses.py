@@ -62,7 +62,7 @@ def test_final_constraints_on_single_components_also_pin_the_guess():
 
 def test_bad_final_states_are_named():
     ocp = to_origin()
-    with pytest.raises(ValueError, match="expected 2 values"):
+    with pytest.raises(ValueError, match="final state must have 2 entries"):
         ocp.final_state([0.0, None, 1.0])
     with pytest.raises(ValueError, match="no component is fixed"):
         ocp.final_state([None, None])

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from nmpc.ocp.problem import OCP, CompiledOCP, FreeTime
+from nmpc.ocp.validate import integer
 
 from .nlp import NLP, NLPBuilder, shift_matrix
 
@@ -116,9 +117,7 @@ class Transcription(ABC):
             if g.ndim != 1 or g.size < 2 or g[0] != 0 or g[-1] != 1 or np.any(np.diff(g) <= 0):
                 raise ValueError("grid must increase strictly from 0 to 1")
             N = g.size - 1
-        if not isinstance(N, (int, np.integer)) or N < 1:
-            raise ValueError(f"N must be a positive integer, got {N!r}")
-        self.N = int(N)
+        self.N = integer(N, "N", minimum=1)
         self._grid = None if grid is None else np.asarray(grid, dtype=float)
 
     @property

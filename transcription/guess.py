@@ -25,6 +25,8 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from nmpc.ocp.validate import array, choice, given, real
+
 from .nlp import NLP
 from .solution import Solution
 
@@ -53,9 +55,8 @@ def initial_guess(
     """The NLP's starting point w0 (scaled) from the defaults and a solve-time ``guess``
     in any of the module's forms; callables take t = t0 + tau T or tau (``guess_in``)."""
     pr = nlp.prob
-    if guess_in not in ("t", "tau"):
-        raise ValueError(f"guess_in must be 't' or 'tau', got {guess_in!r}")
-    t0 = pr.t0 if t0 is None else float(t0)
+    check_guess(guess, guess_in)
+    t0 = pr.t0 if t0 is None else real(t0, "t0")
     T = pr.T_guess
     if isinstance(guess, Solution):
         T = guess.T
@@ -74,8 +75,23 @@ def initial_guess(
     return _fill(nlp, xs, us, T)
 
 
+def check_guess(guess, guess_in: str = "t") -> None:
+    """A TypeError or ValueError unless 'guess' has one of the module's forms (its shape is
+    checked against the grid later) and 'guess_in' is 't' or 'tau'."""
+    choice(guess_in, "guess_in", ("t", "tau"))
+    if guess is None or isinstance(guess, (Solution, Mapping)) or callable(guess):
+        return
+    try:
+        array(guess, "guess")
+    except TypeError:
+        raise TypeError(
+            "guess must be a Solution, a callable of time, an array on the grid or a dict "
+            f"by variable name, got {given(guess)}"
+        ) from None
+
+
 def _final_time(value, pr) -> float:
-    T = float(value)
+    T = real(value, "guess of T")
     if pr.free_final_time:
         if not (np.isfinite(T) and pr.time.lb <= T <= pr.time.ub):
             raise ValueError(f"guess of T = {T} outside its bounds [{pr.time.lb}, {pr.time.ub}]")
@@ -140,7 +156,7 @@ def _trajectory(nlp: NLP, value, n: int, kind: str, what: str, guess_in, t0, T) 
             return _checked(np.asarray(out, dtype=float).reshape(len(taus), -1), n, what)
 
         return traj
-    arr = np.asarray(value, dtype=float)
+    arr = array(value, what)
     if arr.ndim == 0 or (arr.ndim == 1 and arr.size == n):
         const = _checked(np.broadcast_to(arr, (1, n)), n, what)
         return lambda taus: np.tile(const, (len(taus), 1))

@@ -17,6 +17,8 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from nmpc.ocp.validate import choice, integer
+
 TABLEAUS: dict[str, tuple[list[list[float]], list[float], list[float]]] = {
     "euler": ([[0.0]], [1.0], [0.0]),
     "midpoint": ([[0.0, 0.0], [0.5, 0.0]], [0.0, 1.0], [0.0, 0.5]),
@@ -34,12 +36,8 @@ class RungeKutta:
     """Fixed-step explicit Runge-Kutta with ``substeps`` steps per interval."""
 
     def __init__(self, method: str = "rk4", substeps: int = 1) -> None:
-        if method not in TABLEAUS:
-            raise ValueError(f"unknown Runge-Kutta method {method!r}; choose from {list(TABLEAUS)}")
-        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-        self.method = method
-        self.substeps = int(substeps)
+        self.method = choice(method, "Runge-Kutta method", TABLEAUS)
+        self.substeps = integer(substeps, "substeps", minimum=1)
         self.A, self.b, self.c = (np.asarray(a, float) for a in TABLEAUS[method])
 
     def __repr__(self) -> str:

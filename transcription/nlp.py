@@ -21,6 +21,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from nmpc.ocp.validate import finite_vector, real
+
 
 @dataclass(frozen=True)
 class Slot:
@@ -261,12 +263,12 @@ def nlp_parameters(
 ) -> np.ndarray:
     """The numeric parameter vector [t0, x0, p, r(t0 + T tau_i) for all sample taus]."""
     pr = nlp.prob
-    t0 = pr.t0 if t0 is None else float(t0)
+    t0 = pr.t0 if t0 is None else real(t0, "t0")
     parts = [np.array([t0])]
     if pr.x0_parametric:
         if x0 is None:
             raise ValueError(f"OCP {pr.name!r} has a parametric initial state: pass x0=...")
-        parts.append(check_state(x0, pr.nx, "x0"))
+        parts.append(finite_vector(x0, "x0", pr.nx))
     elif x0 is not None:
         raise ValueError(
             f"OCP {pr.name!r} fixes its initial state; call ocp.initial_state() without a value "
@@ -277,13 +279,3 @@ def nlp_parameters(
         T = float(pr.time)
         parts.append(pr.reference_samples(t0 + T * nlp.reference_taus).ravel())
     return np.concatenate(parts)
-
-
-def check_state(x, n: int, what: str) -> np.ndarray:
-    """A finite state vector of length n, or a ValueError naming the problem."""
-    arr = np.asarray(x, dtype=float).ravel()
-    if arr.size != n:
-        raise ValueError(f"{what} must have {n} entries, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} contains NaN or inf: {arr}")
-    return arr

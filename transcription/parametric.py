@@ -20,6 +20,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from nmpc.ocp.validate import integer, optional
+
 from .base import Context, Transcription, register
 from .integrators import RungeKutta, as_integrator
 
@@ -76,10 +78,8 @@ class PolynomialControl(Transcription):
         self.shooting = shooting
         if basis not in ("bernstein", "chebyshev"):
             raise ValueError(f"basis must be 'bernstein' or 'chebyshev', got {basis!r}")
-        if not isinstance(order, (int, np.integer)) or order < 0:
-            raise ValueError(f"polynomial order must be a non-negative integer, got {order!r}")
-        if segments is not None and (not isinstance(segments, (int, np.integer)) or segments < 1):
-            raise ValueError(f"segments must be a positive integer, got {segments!r}")
+        order = integer(order, "polynomial order", minimum=0)
+        segments = optional(integer, segments, "segments", minimum=1)
         if segments is not None and self.N % segments:
             raise ValueError(
                 f"N = {self.N} integration intervals must be a multiple of segments = {segments}"

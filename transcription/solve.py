@@ -14,15 +14,16 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP
+from nmpc.ocp.validate import flag, integer, optional, real, vector
 
 from .base import Transcription, get_method
 from .buffered import BufferedFunction
 from .diagnose import explain
-from .guess import initial_guess
+from .guess import check_guess, initial_guess
 from .nlp import nlp_parameters
 from .refine import as_refinement, refine_mesh
 from .solution import Solution, solution_function
-from .solvers import Solver, check_flag, get_solver
+from .solvers import Solver, get_solver
 
 
 def configure(
@@ -33,7 +34,7 @@ def configure(
     if options is not None and not isinstance(options, dict):
         raise TypeError(f"options must be a dict of solver options, got {options!r}")
     if N is not None:
-        method_options = {**method_options, "N": N}
+        method_options = {**method_options, "N": integer(N, "N", minimum=1)}
     return get_method(method, **method_options), get_solver(solver, **(options or {}))
 
 
@@ -63,7 +64,7 @@ class OCPSolver:
         self.method, spec = configure(method, N, solver, options, method_options)
         start = time.perf_counter()
         self.nlp = self.method.transcribe(ocp)
-        compiled = check_flag(compiled, "compiled")
+        compiled = flag(compiled, "compiled")
         self.solver = spec.prepare(self.nlp, compiled=compiled, verbose=verbose)
         self._evaluate = BufferedFunction(solution_function(self.nlp), self.solver.buffers)
         self.build_time = time.perf_counter() - start
@@ -85,6 +86,7 @@ class OCPSolver:
         a Solution of any backend, a trajectory, a dict by variable) or the OCP's declared
         guess. A failed solve is a Solution with 'success' False and, where a NaN or inf is
         to blame, a 'message' naming its first offender."""
+        check_solve_arguments(x0, params, t0, guess, guess_in)
         p = self.parameters(x0, params, t0)
         x0_num = None if x0 is None else np.asarray(x0, float).ravel()
         w0 = initial_guess(self.nlp, x0_num, guess, guess_in, t0)
@@ -132,6 +134,17 @@ class OCPSolver:
         )
 
 
+def check_solve_arguments(x0, params, t0, guess, guess_in) -> None:
+    """The arguments of a solve that can be checked before anything is built: x0 finite
+    numbers, params a dict, t0 a finite time, guess one of the forms nmpc.transcription.guess
+    takes."""
+    optional(vector, x0, "x0")
+    if params is not None and not isinstance(params, dict):
+        raise TypeError(f"params must be a dict of parameter values, got {params!r}")
+    optional(real, t0, "t0")
+    check_guess(guess, guess_in)
+
+
 def prepare(
     ocp: OCP,
     method: str | Transcription | type[Transcription] = "multiple_shooting",
@@ -176,6 +189,8 @@ def solve(
     """
     if not isinstance(ocp, OCP):
         raise TypeError(f"solve expects an OCP, got {type(ocp).__name__}")
+    check_solve_arguments(x0, params, t0, guess, guess_in)
+    flag(compiled, "compiled")
     rule = None if refine is None else as_refinement(refine)
     config = dict(solver=solver, options=options, compiled=compiled, verbose=verbose)
 

@@ -11,7 +11,6 @@ is built. 'Solver.prepare(nlp)' builds it on one NLP ('nlpsolver.NLPSolver').
 from __future__ import annotations
 
 import contextlib
-import difflib
 import functools
 import io
 import re
@@ -21,6 +20,17 @@ from typing import TYPE_CHECKING, ClassVar
 
 import casadi as ca
 import numpy as np
+
+from nmpc.ocp.validate import (
+    closest,
+    given,
+    integer,
+    is_bool,
+    is_integer,
+    is_real,
+    optional,
+    positive,
+)
 
 from .base import parse_spec, registered
 
@@ -128,14 +138,10 @@ _CASADI_TYPES = {
 }
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
 _CHECKS: dict[str, Callable[[object], bool]] = {
-    "bool": lambda v: isinstance(v, (bool, np.bool_)),
-    "int": _is_int,
-    "float": lambda v: _is_int(v) or isinstance(v, (float, np.floating)),
+    "bool": is_bool,
+    "int": is_integer,
+    "float": is_real,
     "str": lambda v: isinstance(v, str),
     "dict": lambda v: isinstance(v, dict),
     "Function": lambda v: isinstance(v, ca.Function),
@@ -180,42 +186,27 @@ def check_option(name: str, value, types: dict[str, str], owner: str) -> None:
     """A ValueError for an unknown 'name' (suggesting the closest valid names), a TypeError
     for a value of the wrong type."""
     if name not in types:
-        close = difflib.get_close_matches(name, list(types), n=3, cutoff=0.6)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         raise ValueError(
-            f"{owner} has no option {name!r}{hint} (list them with Solver.option_types())"
+            f"{owner} has no option {name!r}{closest(name, types)} (list them with "
+            "Solver.option_types())"
         )
     kind = types[name]
     check = _CHECKS.get(kind.split(":")[0])
     if check is not None and not check(value):
-        raise TypeError(f"{owner} option {name!r} must be {kind}, got {value!r}")
+        raise TypeError(f"{owner} option {name!r} must be {kind}, got {given(value)}")
     choices = kind.partition(":")[2]
     if choices and value not in choices.split("|"):
         raise ValueError(
-            f"{owner} option {name!r} must be one of {choices.split('|')}, got {value!r}"
+            f"{owner} option {name!r} must be one of {choices.split('|')}, got "
+            f"{given(value)}{closest(value, choices.split('|'))}"
         )
 
 
-def check_flag(value, name: str) -> bool:
-    """A boolean argument, or a TypeError naming it."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
-
-
 def check_limits(max_iter, max_time) -> None:
-    """max_iter a non-negative integer and max_time a positive number (or None), else a
-    TypeError or ValueError naming the argument."""
-    if max_iter is not None:
-        if not _is_int(max_iter):
-            raise TypeError(f"max_iter must be an integer, got {max_iter!r}")
-        if max_iter < 0:
-            raise ValueError(f"max_iter must be at least 0, got {max_iter}")
-    if max_time is not None:
-        if isinstance(max_time, (bool, np.bool_)) or not isinstance(max_time, (int, float)):
-            raise TypeError(f"max_time must be a number of seconds, got {max_time!r}")
-        if not max_time > 0 or max_time != max_time:
-            raise ValueError(f"max_time must be positive, got {max_time}")
+    """max_iter a non-negative integer and max_time a positive finite number of seconds
+    (each or None), else a TypeError or ValueError naming the argument."""
+    optional(integer, max_iter, "max_iter", minimum=0)
+    optional(positive, max_time, "max_time")
 
 
 # -- the plugin interface --------------------------------------------------------------------
