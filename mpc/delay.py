@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.ocp.validate import finite_vector
+from nmpc.ocp.validate import finite_vector, integer, nonnegative
 
 from .controller import Controller
 from .discrete import model_dynamics, sampled_model
@@ -60,10 +60,9 @@ class DelayCompensation(Controller):
             raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
         if not isinstance(model, (OCP, CompiledOCP)):
             raise TypeError(f"model must be an OCP or a CompiledOCP, got {type(model).__name__}")
-        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
-            raise ValueError(f"delay must be a whole number of control periods >= 0, got {delay!r}")
-        if not (np.isfinite(delay_time) and delay_time >= 0):
-            raise ValueError(f"delay_time must be a finite time >= 0, got {delay_time!r}")
+        delay = integer(delay, "delay", minimum=0)
+        delay_time = nonnegative(delay_time, "delay_time")
+        substeps = integer(substeps, "substeps", minimum=1)
         if computation is not None and computation != "measured":
             if isinstance(computation, str) or not (np.isfinite(computation) and computation >= 0):
                 raise ValueError(

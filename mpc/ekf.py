@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.ocp.validate import integer
 
 from .discrete import sampled_model
 from .estimation import Estimator, register
@@ -28,6 +29,7 @@ class EKF(Estimator):
     options are those of 'Estimator')."""
 
     def __init__(self, ocp: OCP | CompiledOCP, *, substeps: int = 4, **options) -> None:
+        substeps = integer(substeps, "substeps", minimum=1)
         super().__init__(ocp, **options)
         m = self.model
         z, u, w, t = (ca.SX.sym(n, k) for n, k in (("z", m.nz), ("u", m.nu), ("w", m.nz), ("t", 1)))

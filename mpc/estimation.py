@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.ocp.validate import finite_vector
+from nmpc.ocp.validate import bounds, finite_vector, real, vector
 from nmpc.transcription.base import parse_spec, registered
 
 ESTIMATORS: dict[str, type[Estimator]] = {}
@@ -62,10 +62,7 @@ def _named(values: dict | None, names: list[tuple[str, int]], default: np.ndarra
         raise ValueError(f"{what}: unknown names {unknown}; choose from {sorted(known)}")
     for name, n in names:
         if name in (values or {}):
-            v = np.asarray(values[name], dtype=float).ravel()
-            if v.size not in (1, n):
-                raise ValueError(f"{what}[{name!r}]: expected 1 or {n} values, got {v.size}")
-            out[start : start + n] = v
+            out[start : start + n] = vector(values[name], f"{what}[{name!r}]", n, broadcast=True)
         start += n
     return out
 
@@ -74,12 +71,7 @@ def _vector(value, n: int, default: np.ndarray, what: str) -> np.ndarray:
     """A scalar broadcast to n entries, n values, or 'default' for None."""
     if value is None:
         return default.copy()
-    arr = np.asarray(value, dtype=float).ravel()
-    if arr.size == 1:
-        arr = np.full(n, float(arr[0]))
-    if arr.size != n:
-        raise ValueError(f"{what}: expected {n} values, got {arr.size}")
-    return arr
+    return vector(value, what, n, broadcast=True)
 
 
 class EstimationModel:
@@ -163,21 +155,9 @@ class EstimationModel:
                 raise ValueError(f"{what} must be positive and finite, got {arr}")
         lo, hi = state_bounds if state_bounds is not None else (prob.x_lb, prob.x_ub)
         dlo, dhi = disturbance_bounds if disturbance_bounds is not None else (-np.inf, np.inf)
-        free_x, free_d = np.full(self.nx, np.inf), np.full(self.nd, np.inf)
-        self.z_lb = np.concatenate(
-            [
-                _vector(lo, self.nx, -free_x, "state_bounds"),
-                _vector(dlo, self.nd, -free_d, "disturbance_bounds"),
-            ]
-        )
-        self.z_ub = np.concatenate(
-            [
-                _vector(hi, self.nx, free_x, "state_bounds"),
-                _vector(dhi, self.nd, free_d, "disturbance_bounds"),
-            ]
-        )
-        if np.any(self.z_lb > self.z_ub):
-            raise ValueError("estimator bounds: a lower bound exceeds its upper bound")
+        x_lb, x_ub = bounds(lo, hi, "state_bounds", self.nx)
+        d_lb, d_ub = bounds(dlo, dhi, "disturbance_bounds", self.nd)
+        self.z_lb, self.z_ub = np.concatenate([x_lb, d_lb]), np.concatenate([x_ub, d_ub])
         self.z_scale = np.concatenate([prob.x_scale, np.ones(self.nd)])
 
     def output(self, x: np.ndarray) -> np.ndarray:
@@ -241,14 +221,14 @@ class Estimator(ABC):
         self.P = np.diag(self.initial_std**2) if P0 is None else np.array(P0, dtype=float)
         if self.P.shape != (m.nz, m.nz):
             raise ValueError(f"P0 must be {m.nz} x {m.nz}, got {self.P.shape}")
-        self.t = float(t0)
+        self.t = real(t0, "t0")
         self.updates = 0
 
     def _inputs(self, y, u, t: float) -> tuple[np.ndarray, np.ndarray | None, float]:
         """Checked (y, u, h): h = t - the previous time, u None when nothing is predicted."""
         m = self.model
         y = finite_vector(y, "measurement y", m.ny)
-        h = float(t) - self.t
+        h = real(t, "t") - self.t
         if h < -1e-12:
             raise ValueError(f"update at t = {t} is before the previous one at {self.t}")
         if h <= 1e-12:

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP
-from nmpc.ocp.validate import finite_vector, flag
+from nmpc.ocp.validate import finite_vector, flag, integer, nonnegative, positive, real
 from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.codegen import compiled_function
 from nmpc.transcription.integrators import as_integrator
@@ -71,8 +71,11 @@ class ILQR(Controller):
         mu: float = 1e-6,
         compiled: bool = False,
     ) -> None:
-        prob = ocp.compile() if isinstance(ocp, OCP) else ocp
+        N, dt = integer(N, "N", minimum=1), positive(dt, "dt")
+        max_iter = integer(max_iter, "max_iter", minimum=1)
+        tol, mu = positive(tol, "tol"), nonnegative(mu, "mu")
         compiled = flag(compiled, "compiled")
+        prob = ocp.compile() if isinstance(ocp, OCP) else ocp
         if prob.free_final_time:
             raise ValueError("iLQR needs a fixed horizon")
         if prob.h.numel_out(0) or prob.e.numel_out(0):
@@ -244,6 +247,7 @@ class ILQR(Controller):
     def plan(self, x0, t0: float = 0.0, U0: np.ndarray | None = None) -> ILQRResult:
         """Minimise the discrete cost from x0, starting from the controls U0 (N, nu)."""
         x0 = finite_vector(x0, "initial state", self.nx)
+        t0 = real(t0, "t0")
         N = self.N
         ro, it = self._rollout, self._iterate
         R, RT = self._references(t0)
@@ -300,6 +304,7 @@ class ILQR(Controller):
         """Plan from x (warm-started by the previous plan shifted one step); apply u_0."""
         U0 = None if self._U is None else np.vstack([self._U[1:], self._U[-1:]])
         start = time.perf_counter()
+        t = real(t, "t")
         res = self.plan(x, t, U0)
         self._U = res.u
         self.last = StepInfo(

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
 from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.ocp.validate import bounds, finite_vector, flag, integer, positive, vector
 
 from .controller import Controller, StepInfo
 
@@ -48,22 +49,11 @@ def _matrix(value, shape: tuple[int, int], what: str) -> np.ndarray:
 
 
 def _vector(value, n: int, default: float, what: str, finite: bool = False) -> np.ndarray:
-    """A float vector of n entries (a scalar is broadcast); NaN is refused."""
+    """A float vector of n entries (a scalar is broadcast); NaN is refused, inf unless
+    'finite' is False."""
     if value is None:
         return np.full(n, default)
-    if isinstance(value, bool):
-        raise TypeError(f"{what} must be numeric, got a bool")
-    try:
-        a = np.asarray(value, dtype=float).ravel()
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"{what} must be numeric, got {type(value).__name__}") from err
-    if a.size == 1:
-        a = np.full(n, a[0])
-    if a.size != n:
-        raise ValueError(f"{what} must have {n} entries, got {a.size}")
-    if np.isnan(a).any() or (finite and not np.all(np.isfinite(a))):
-        raise ValueError(f"{what} must be {'finite' if finite else 'free of NaN'}, got {a}")
-    return a
+    return vector(value, what, n, finite=finite, broadcast=True)
 
 
 def _psd(M: np.ndarray, what: str, strict: bool = False) -> None:
@@ -126,10 +116,9 @@ class LinearMPC(Controller):
         S = np.zeros((nx, nu)) if S is None else _matrix(S, (nx, nu), "S")
         _psd(Q, "Q")
         _psd(R, "R", strict=True)
-        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
-            raise ValueError(f"N must be a positive integer, got {N!r}")
-        if isinstance(dt, bool) or not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive finite time, got {dt!r}")
+        N = integer(N, "N", minimum=1)
+        dt = positive(dt, "dt")
+        soft = flag(soft, "soft")
         if P is None:
             try:
                 P = solve_discrete_are(A, B, Q, R, s=S)
@@ -141,24 +130,15 @@ class LinearMPC(Controller):
         _psd(P, "P")
         self.A, self.B, self.Q, self.R, self.S, self.P = A, B, Q, R, S, P
         self.N, self.nx, self.nu, self.dt = int(N), nx, nu, float(dt)
-        self.u_lb = _vector(u_lb, nu, -np.inf, "u_lb")
-        self.u_ub = _vector(u_ub, nu, np.inf, "u_ub")
-        self.x_lb = _vector(x_lb, nx, -np.inf, "x_lb")
-        self.x_ub = _vector(x_ub, nx, np.inf, "x_ub")
-        for lo, hi, what in ((self.u_lb, self.u_ub, "u"), (self.x_lb, self.x_ub, "x")):
-            bad = np.flatnonzero(lo > hi)
-            if bad.size:
-                raise ValueError(
-                    f"{what}_lb[{bad[0]}] = {lo[bad[0]]} > {what}_ub[{bad[0]}] = {hi[bad[0]]}"
-                )
+        self.u_lb, self.u_ub = bounds(u_lb, u_ub, "u", nu)
+        self.x_lb, self.x_ub = bounds(x_lb, x_ub, "x", nx)
         self.d = _vector(d, nx, 0.0, "d", finite=True)
         if C is None and D is None:
             C, D = np.zeros((0, nx)), np.zeros((0, nu))
         nc = np.atleast_2d(np.asarray(C if C is not None else D, dtype=float)).shape[0]
         self.C = np.zeros((nc, nx)) if C is None else _matrix(C, (nc, nx), "C")
         self.D = np.zeros((nc, nu)) if D is None else _matrix(D, (nc, nu), "D")
-        self.c_lb = _vector(c_lb, nc, -np.inf, "c_lb")
-        self.c_ub = _vector(c_ub, nc, np.inf, "c_ub")
+        self.c_lb, self.c_ub = bounds(c_lb, c_ub, "c", nc)
         self.soft = bool(soft)
         self._condense()
         self.set_reference(x_ref, u_ref)
@@ -256,9 +236,7 @@ class LinearMPC(Controller):
 
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         """u_0 of the QP at the measured state x (the time is not used: the model is LTI)."""
-        x = np.asarray(x, dtype=float)
-        if x.shape != (self.nx,) or not np.isfinite(x).all():
-            raise ValueError(f"measured state must be {self.nx} finite values, got {x!r}")
+        x = finite_vector(x, "measured state", self.nx)
         start = time.perf_counter()
         v = self._M @ x
         nU = self._nU
@@ -322,9 +300,8 @@ class LinearMPC(Controller):
         cost is added at the nodes. N defaults to the OCP's horizon / dt. Raises ValueError
         naming the first part of the OCP that is not linear-quadratic.
         """
+        dt = positive(dt, "dt")
         pr = ocp.compile() if isinstance(ocp, OCP) else ocp
-        if isinstance(dt, bool) or not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive finite time, got {dt!r}")
         if pr.free_final_time:
             raise ValueError(
                 "LinearMPC.from_ocp needs a fixed horizon; the OCP has a free final time"

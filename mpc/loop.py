@@ -7,6 +7,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from nmpc.ocp.validate import array, integer, optional, positive
+
 from .controller import Controller
 from .estimation import Estimator
 from .plant import Plant
@@ -40,7 +42,19 @@ def closed_loop(
     the plant raises a RuntimeError (a diverged simulation). The trace then ends there and
     'trace.failure' says what happened.
     """
-    dt = float(controller.dt if dt is None else dt)
+    if not isinstance(controller, Controller):
+        raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
+    if not isinstance(plant, Plant):
+        raise TypeError(f"plant must be a Plant, got {type(plant).__name__}")
+    dt = controller.dt if dt is None else positive(dt, "dt")
+    steps = optional(integer, steps, "steps", minimum=1)
+    duration = optional(positive, duration, "duration")
+    if steps is not None and duration is not None:
+        raise ValueError(f"give steps or duration, not both (got {steps} and {duration})")
+    if reference is not None and not callable(reference):
+        raise TypeError(f"reference must be a function of the times, got {reference!r}")
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback must be a function (i, controller), got {callback!r}")
     if controller.shifts_by_interval and abs(dt - controller.dt) > 1e-9 * max(1.0, dt):
         raise ValueError(
             f"the control period {dt} s differs from the controller's interval "
@@ -59,9 +73,9 @@ def closed_loop(
     if steps is None:
         if duration is None:
             raise ValueError("closed_loop needs steps or duration")
-        steps = int(round(duration / dt))
-    if steps < 1:
-        raise ValueError(f"closed_loop needs at least one step, got {steps}")
+        steps = round(duration / dt)
+        if steps < 1:
+            raise ValueError(f"duration {duration} s is shorter than one period of {dt} s")
     x, t = plant.state, plant.t
     ts, xs, us, infos, margins = [t], [x], [], [], []
     truth = [plant.true_state]
@@ -132,7 +146,7 @@ def closed_loop(
         t=tarr,
         x=np.array(xs),
         u=np.array(us),
-        ref=None if reference is None else np.asarray(reference(tarr), float),
+        ref=None if reference is None else reference_values(reference, tarr, controller.nx),
         plans=np.array(plans) if len(plans) == done else None,
         plan_t=np.array(plan_ts) if len(plans) == done else None,
         solve_time=np.array(stats["solve_time"]),
@@ -156,6 +170,20 @@ def closed_loop(
         failure=failed,
     )
     return trace
+
+
+def reference_values(reference: Callable, t: np.ndarray, nx: int) -> np.ndarray:
+    """reference(t) as a (len(t), nx) array (a 1-D result is taken for one state), or a
+    ValueError naming its shape."""
+    ref = array(reference(t), "reference(t)")
+    if ref.ndim == 1 and nx == 1:
+        ref = ref[:, None]
+    if ref.shape != (t.size, nx):
+        raise ValueError(
+            f"reference(t) must return shape ({t.size}, {nx}) for {t.size} times and {nx} "
+            f"states, got {ref.shape}"
+        )
+    return ref
 
 
 def _progress(total: int):

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.ocp.validate import finite_vector
+from nmpc.ocp.validate import array, bounds, choice, finite_vector, given, positive, real
 
 from .controller import Controller, StepInfo
 
@@ -182,52 +182,54 @@ class LQR(Controller):
         schedule: FiniteHorizonLQR | None = None,
         t0: float = 0.0,
     ) -> None:
-        self.t0 = float(t0)
-        self.K = np.atleast_2d(np.asarray(K, float))
+        self.t0 = real(t0, "t0")
+        self.K = np.atleast_2d(array(K, "K"))
+        if self.K.ndim != 2 or not np.isfinite(self.K).all():
+            raise ValueError(f"K must be a finite (nu, nx) matrix, got shape {self.K.shape}")
         self.nu, self.nx = self.K.shape
-        self.x_ref = np.asarray(x_ref, float).ravel()
-        self.u_ref = np.asarray(u_ref, float).ravel()
-        self.dt = float(dt)
-        self.u_lb = np.full(self.nu, -np.inf) if u_lb is None else np.asarray(u_lb, float)
-        self.u_ub = np.full(self.nu, np.inf) if u_ub is None else np.asarray(u_ub, float)
+        self.x_ref = finite_vector(x_ref, "x_ref", self.nx)
+        self.u_ref = finite_vector(u_ref, "u_ref", self.nu)
+        self.dt = positive(dt, "dt")
+        self.u_lb, self.u_ub = bounds(u_lb, u_ub, "u", self.nu)
         self.P = P
         self.schedule = schedule
         self.last = StepInfo()
 
     @classmethod
     def from_ocp(cls, ocp, target, dt: float, kind: str = "discrete", params=None) -> LQR:
+        dt = positive(dt, "dt")
+        choice(kind, "kind", ("continuous", "discrete", "finite"))
+        if not isinstance(target, (tuple, list)) or len(target) != 2:
+            raise TypeError(f"target must be a pair (x_ref, u_ref), got {given(target)}")
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
         x_ref = finite_vector(target[0], "target state", prob.nx)
         u_ref = finite_vector(target[1], "target control", prob.nu)
         lin = linearize(prob, x_ref, u_ref, params)
-        bounds = dict(u_lb=prob.u_lb, u_ub=prob.u_ub)
+        limits = dict(u_lb=prob.u_lb, u_ub=prob.u_ub)
         if kind == "continuous":
             K, P = continuous_lqr(lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt)
-            return cls(K, x_ref, u_ref, dt, P=P, **bounds)
+            return cls(K, x_ref, u_ref, dt, P=P, **limits)
         if kind == "discrete":
             K, P = discrete_lqr(*lin.discrete(dt))
-            return cls(K, x_ref, u_ref, dt, P=P, **bounds)
-        if kind == "finite":
-            if prob.free_final_time:
-                raise ValueError("a finite-horizon LQR needs a fixed horizon")
-            T = float(prob.time)
-            x = ca.SX.sym("x", prob.nx)
-            p = prob.parameter_vector(params)
-            Qf = np.array(
-                ca.evalf(
-                    ca.substitute(
-                        0.5 * ca.hessian(prob.E(x, p, T, np.zeros(prob.nr)), x)[0], x, ca.DM(x_ref)
-                    )
+            return cls(K, x_ref, u_ref, dt, P=P, **limits)
+        # kind == 'finite'
+        if prob.free_final_time:
+            raise ValueError("a finite-horizon LQR needs a fixed horizon")
+        T = float(prob.time)
+        x = ca.SX.sym("x", prob.nx)
+        p = prob.parameter_vector(params)
+        Qf = np.array(
+            ca.evalf(
+                ca.substitute(
+                    0.5 * ca.hessian(prob.E(x, p, T, np.zeros(prob.nr)), x)[0], x, ca.DM(x_ref)
                 )
             )
-            sched = finite_horizon_lqr(
-                lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt, Qf, T
-            )
-            return cls(sched.K[0], x_ref, u_ref, dt, schedule=sched, t0=prob.t0, **bounds)
-        raise ValueError(f"kind must be 'continuous', 'discrete' or 'finite', got {kind!r}")
+        )
+        sched = finite_horizon_lqr(lin.A, lin.B, lin.Q + lin.Ql / dt, lin.R + lin.Rl / dt, Qf, T)
+        return cls(sched.K[0], x_ref, u_ref, dt, schedule=sched, t0=prob.t0, **limits)
 
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
         x = finite_vector(x, "measured state", self.nx)
-        K = self.K if self.schedule is None else self.schedule.gain(t - self.t0)
+        K = self.K if self.schedule is None else self.schedule.gain(real(t, "t") - self.t0)
         u = self.u_ref - K @ (x - self.x_ref)
         return np.clip(u, self.u_lb, self.u_ub)

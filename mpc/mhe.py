@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
+from nmpc.ocp.validate import integer, positive
 from nmpc.transcription import get_method
 from nmpc.transcription.nlp import nlp_parameters
 from nmpc.transcription.solvers import get_solver
@@ -82,11 +83,11 @@ class MHE(Estimator):
         substeps: int = 4,
         **model_options,
     ) -> None:
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive sampling period, got {dt!r}")
-        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-            raise ValueError(f"window must be a positive number of periods, got {window!r}")
-        self.dt, self.window = float(dt), int(window)
+        self.dt = positive(dt, "dt")
+        self.window = integer(window, "window", minimum=1)
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict of solver options, got {options!r}")
+        get_solver("ipopt", **(options or {}))  # unknown or ill-typed options fail here
         self.ekf = EKF(ocp, substeps=substeps, **model_options)
         super().__init__(ocp, **model_options)
         m = self.model

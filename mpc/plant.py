@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 
 from nmpc.ocp.problem import OCP
-from nmpc.ocp.validate import finite_vector
+from nmpc.ocp.validate import choice, finite_vector, integer, positive, real, vector
 
 
 class Plant(ABC):
@@ -63,12 +63,17 @@ class ModelPlant(Plant):
         noise_std: float | np.ndarray = 0.0,
         seed: int | None = 0,
     ) -> None:
+        choice(integrator, "integrator", ("cvodes", "rk4"))
+        substeps = integer(substeps, "substeps", minimum=1)
+        if params is not None and not isinstance(params, dict):
+            raise TypeError(f"params must be a dict of parameter values, got {params!r}")
         prob = ocp.compile() if isinstance(ocp, OCP) else ocp
         self.prob = prob
         self.nx, self.nu = prob.nx, prob.nu
+        noise_std = vector(noise_std, "noise_std", self.nx, broadcast=True)
+        if (noise_std < 0).any():
+            raise ValueError(f"noise_std must be non-negative, got {noise_std.tolist()}")
         self.p = prob.parameter_vector(params)
-        if integrator not in ("cvodes", "rk4"):
-            raise ValueError(f"integrator must be 'cvodes' or 'rk4', got {integrator!r}")
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu)
         t, h = ca.SX.sym("t"), ca.SX.sym("h")
         r = np.zeros(prob.nr)  # plants do not see references
@@ -83,7 +88,7 @@ class ModelPlant(Plant):
         else:
             fs = ca.Function("f", [x, u, t, s, h], [ode])
             xk = x
-            M = int(substeps)
+            M = substeps
             for j in range(M):
                 s0 = j / M
                 k1 = fs(xk, u, t, s0, h)
@@ -95,17 +100,22 @@ class ModelPlant(Plant):
             self._step = lambda xv, uv, tv, dt: np.array(F(xv, uv, tv, dt)).ravel()
         self.noise_std = noise_std
         self.rng = np.random.default_rng(seed)
-        self._x = np.zeros(self.nx)
+        self._x: np.ndarray | None = None  # until reset
         self._t = 0.0
 
     def reset(self, x0: np.ndarray, t0: float = 0.0) -> np.ndarray:
         self._x = finite_vector(x0, "plant state", self.nx).copy()
-        self._t = float(t0)
+        self._t = real(t0, "t0")
         return self.state
+
+    def _started(self) -> np.ndarray:
+        if self._x is None:
+            raise ValueError("the plant has no state yet: call plant.reset(x0) first")
+        return self._x
 
     @property
     def state(self) -> np.ndarray:
-        return self._x.copy()
+        return self._started().copy()
 
     @property
     def t(self) -> float:
@@ -113,10 +123,11 @@ class ModelPlant(Plant):
 
     def apply(self, u: np.ndarray, dt: float) -> np.ndarray:
         u = np.clip(finite_vector(u, "control", self.nu), self.prob.u_lb, self.prob.u_ub)
-        x = self._step(self._x, u, self._t, float(dt))
+        dt = positive(dt, "dt")
+        x = self._step(self._started(), u, self._t, dt)
         if np.any(self.noise_std):
             x = x + self.noise_std * np.sqrt(dt) * self.rng.standard_normal(self.nx)
         if not np.all(np.isfinite(x)):
             raise RuntimeError(f"the model plant diverged at t = {self._t:.3f}: {x}")
-        self._x, self._t = x, self._t + float(dt)
+        self._x, self._t = x, self._t + dt
         return self.state

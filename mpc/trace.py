@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nmpc.ocp.validate import given, integer, real
+
 
 class Summary(dict):
     """The headline numbers of a 'Trace' (times in s); str() prints them aligned, in ms."""
@@ -101,9 +103,11 @@ class Trace:
         components, of the true states where the plant reports them (else the measured)."""
         if self.ref is None:
             raise ValueError("this trace has no reference")
-        idx = slice(None) if components is None else components
-        sel = self.window(start)
         x = self.x if self.x_true is None else self.x_true
+        if self.ref.shape != x.shape:
+            raise ValueError(f"the reference has shape {self.ref.shape}, the states {x.shape}")
+        idx = _components(components, x.shape[1])
+        sel = self.window(real(start, "start"))
         return _rmse(x[sel][:, idx] - self.ref[sel][:, idx])
 
     def estimation_rmse(
@@ -113,8 +117,8 @@ class Trace:
         states, on the given state components."""
         if self.x_hat is None or self.x_true is None:
             raise ValueError("this trace has no state estimates")
-        idx = slice(None) if components is None else components
-        sel = self.window(start)
+        idx = _components(components, self.x_true.shape[1])
+        sel = self.window(real(start, "start"))
         nx = self.x_true.shape[1]
         return _rmse(self.x_hat[sel, :nx][:, idx] - self.x_true[sel][:, idx])
 
@@ -203,3 +207,16 @@ class Trace:
 def _rmse(e: np.ndarray) -> float:
     """sqrt(mean over rows of the squared row norms)."""
     return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
+def _components(components, nx: int) -> slice | list[int]:
+    """All states (None), a slice, or a list of state indices in [0, nx), checked."""
+    if components is None:
+        return slice(None)
+    if isinstance(components, slice):
+        return components
+    if isinstance(components, (str, bytes)) or not hasattr(components, "__iter__"):
+        raise TypeError(
+            f"components must be a slice or a list of state indices, got {given(components)}"
+        )
+    return [integer(i, "components entry", minimum=-nx, maximum=nx - 1) for i in components]

@@ -43,7 +43,10 @@ def integer(value, name: str, minimum: int | None = None, maximum: int | None = 
     if not is_integer(value):
         raise TypeError(f"{name} must be an integer, got {given(value)}")
     if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-        raise ValueError(f"{name} must be an integer {_range(minimum, maximum)}, got {value}")
+        kind = {0: "a non-negative integer", 1: "a positive integer"}.get(minimum)
+        if kind is None or maximum is not None:
+            kind = f"an integer {_range(minimum, maximum)}"
+        raise ValueError(f"{name} must be {kind}, got {value}")
     return int(value)
 
 
@@ -61,11 +64,14 @@ def real(
     if not is_real(value):
         raise TypeError(f"{name} must be a number, got {given(value)}")
     v = float(value)
-    if math.isnan(v) or (finite and math.isinf(v)):
-        raise ValueError(f"{name} must be a finite number, got {v}")
     low = minimum is not None and (v <= minimum if strict else v < minimum)
-    if low or (maximum is not None and v > maximum):
-        raise ValueError(f"{name} must be a number {_range(minimum, maximum, strict)}, got {v}")
+    if math.isnan(v) or (finite and math.isinf(v)) or low or (maximum is not None and v > maximum):
+        kind = "a finite number" if finite else "a number"
+        if minimum == 0 and maximum is None:
+            kind = f"{'a positive' if strict else 'a non-negative'}{kind[1:]}"
+        elif minimum is not None or maximum is not None:
+            kind = f"{kind} {_range(minimum, maximum, strict)}"
+        raise ValueError(f"{name} must be {kind}, got {v}")
     return v
 
 

@@ -135,9 +135,9 @@ def test_bad_delay_input_is_named():
         DelayCompensation("mpc", ocp, 1)
     with pytest.raises(TypeError, match="model must be an OCP"):
         DelayCompensation(mpc, "ocp", 1)
-    with pytest.raises(ValueError, match="delay must be a whole number"):
+    with pytest.raises(TypeError, match="delay must be an integer"):
         DelayCompensation(mpc, ocp, 1.5)
-    with pytest.raises(ValueError, match="delay must be a whole number"):
+    with pytest.raises(ValueError, match="delay must be a non-negative integer"):
         DelayCompensation(mpc, ocp, -1)
     with pytest.raises(ValueError, match="delay_time must be"):
         DelayCompensation(mpc, ocp, 1, delay_time=-0.1)

@@ -174,7 +174,7 @@ def test_bad_estimator_input_is_named():
         EKF(ocp, measure=["lidar"])
     with pytest.raises(ValueError, match="unknown parameter 'm'"):
         EKF(ocp, disturbance=["m"])
-    with pytest.raises(ValueError, match="process_std: expected 2 values"):
+    with pytest.raises(ValueError, match="process_std must have 2 entries"):
         EKF(ocp, process_std=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="must be positive"):
         EKF(ocp, measurement_std={"gps": 0.0})
@@ -234,7 +234,7 @@ def test_measurement_declarations_are_checked():
         ocp.measurement("p", x[1])
     with pytest.raises(ValueError, match="std must be positive"):
         ocp.measurement("v", x[1], std=-1.0)
-    with pytest.raises(ValueError, match="expected 2 values"):
+    with pytest.raises(ValueError, match="std must have 2 entries"):
         ocp.measurement("both", x, std=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="identifier"):
         ocp.measurement("x pos", x[0])

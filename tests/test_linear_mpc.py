@@ -176,11 +176,11 @@ def test_from_ocp_refuses_what_is_not_linear_quadratic():
     [
         ({"R": -np.eye(3)}, ValueError, "R must be positive definite"),
         ({"N": 0}, ValueError, "N must be a positive integer"),
-        ({"N": True}, ValueError, "N must be a positive integer"),
+        ({"N": True}, TypeError, "N must be an integer"),
         ({"B": np.ones((5, 3))}, ValueError, "B must have shape"),
         ({"Q": "abc"}, TypeError, "Q must be a numeric matrix"),
-        ({"u_lb": [1, 1, 1], "u_ub": [0, 0, 0]}, ValueError, r"u_lb\[0\] = 1.0 > u_ub\[0\]"),
-        ({"x_ref": [np.nan] * 6}, ValueError, "x_ref must be finite"),
+        ({"u_lb": [1, 1, 1], "u_ub": [0, 0, 0]}, ValueError, r"bounds on u\[0\]: lb = 1.0 > ub"),
+        ({"x_ref": [np.nan] * 6}, ValueError, "x_ref contains NaN"),
         ({"dt": -1.0}, ValueError, "dt must be a positive"),
     ],
 )
@@ -193,7 +193,7 @@ def test_bad_arguments_are_named(kwargs, error, match):
 def test_a_bad_measurement_is_named():
     ctrl = LinearMPC(A, B, Q, R, N)
     for bad in (np.zeros(5), np.full(6, np.nan)):
-        with pytest.raises(ValueError, match="measured state must be 6 finite values"):
+        with pytest.raises(ValueError, match="measured state (must have 6 entries|contains NaN)"):
             ctrl.step(bad)
 
 
