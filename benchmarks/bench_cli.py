@@ -60,7 +60,7 @@ def _check_names(problems: list[str], scenarios: list[str]) -> None:
 def matrix_from_args(args: argparse.Namespace) -> list[dict]:
     """The cell specs the arguments ask for."""
     from nmpc.transcription import get_solver
-    from nmpc.transcription.base import parse_options
+    from nmpc.transcription.solvers import parse_solver_options
 
     from . import suite
 
@@ -82,8 +82,8 @@ def matrix_from_args(args: argparse.Namespace) -> list[dict]:
         raise ValueError(f"--repeat must be at least 1, got {repeat}")
     _check_methods(methods + loop_methods)
     _check_names(problems, scenarios)
-    options = parse_options(args.solver_option)
     solvers = _split(args.solver, ";") or ["ipopt"]
+    options = parse_solver_options(args.solver_option, solvers)
     for solver in solvers:  # a named error for a bad spec or option, before any cell runs
         get_solver(solver, **options)
     return suite.build_matrix(

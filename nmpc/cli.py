@@ -57,6 +57,41 @@ class DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+def _checked(parse, check: str, what: str, **limits):
+    """An argparse type: the text through 'parse' (int or float), then through the check of
+    nmpc.ocp.validate named 'check' with 'limits'; a usage error naming the flag otherwise
+    (argparse prefixes the flag's name). Imported when first used, so that building the
+    parser stays light."""
+
+    def convert(text: str):
+        from .ocp import validate
+
+        try:
+            value = parse(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        try:
+            return getattr(validate, check)(value, "", **limits)
+        except (TypeError, ValueError) as err:
+            raise argparse.ArgumentTypeError(str(err).strip()) from None
+
+    convert.__name__ = what
+    return convert
+
+
+_positive_int = _checked(int, "integer", "a positive integer", minimum=1)
+_count = _checked(int, "integer", "a non-negative integer", minimum=0)
+_positive = _checked(float, "positive", "a positive number")
+_finite = _checked(float, "real", "a finite number")
+
+
+def _positive_ints(text: str) -> str:
+    """A comma-separated list of positive integers ('10,20,50'), checked and kept as text."""
+    for item in text.split(","):
+        _positive_int(item.strip())
+    return text
+
+
 def _alias(p, old: str, new: str, dest: str, **kwargs) -> None:
     p.add_argument(old, dest=dest, action=DeprecatedAlias, new=new, **kwargs)
 
@@ -85,15 +120,28 @@ def _common(p, *, method_help: str, intervals_help: str, repeatable: bool = Fals
             help=solver_help + "; several separated by ';' (repeatable)",
         )
         p.add_argument(
-            "-N", "--intervals", action="append", metavar="10,20,50", help=intervals_help
+            "-N",
+            "--intervals",
+            action="append",
+            type=_positive_ints,
+            metavar="10,20,50",
+            help=intervals_help,
         )
         _alias(p, "--methods", "--method", "method", append=True, metavar="SPEC;SPEC")
-        _alias(p, "--N", "-N/--intervals", "intervals", append=True, metavar="10,20,50")
+        _alias(
+            p,
+            "--N",
+            "-N/--intervals",
+            "intervals",
+            append=True,
+            type=_positive_ints,
+            metavar="10,20,50",
+        )
     else:
         p.add_argument("--method", default="multiple_shooting", metavar="SPEC", help=method_help)
         p.add_argument("--solver", default="ipopt", metavar="SPEC", help=solver_help)
         p.add_argument(
-            "-N", "--intervals", type=int, default=None, metavar="N", help=intervals_help
+            "-N", "--intervals", type=_positive_int, default=None, metavar="N", help=intervals_help
         )
     p.add_argument(
         "--compiled",
@@ -182,21 +230,21 @@ def _sim_parser(sub) -> None:
         method_help="transcription name[:key=value,...], e.g. collocation:degree=3,scheme=radau",
         intervals_help="number of horizon intervals (default: the scenario's, 20 or 30)",
     )
-    _alias(p, "--horizon", "-N/--intervals", "intervals", type=int, metavar="N")
+    _alias(p, "--horizon", "-N/--intervals", "intervals", type=_positive_int, metavar="N")
     p.add_argument(
         "--dt",
-        type=float,
+        type=_positive,
         default=None,
         help="control period in s, a multiple of the 2 ms physics step (default 0.05)",
     )
-    p.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    p.add_argument("--duration", type=_positive, default=None, help="simulated seconds")
     p.add_argument("--video", metavar="FILE", default=None, help="write a video (.mp4 or .gif)")
     p.add_argument(
         "--out", metavar="FILE", default=None, help="write the closed-loop trace (.npz or .csv)"
     )
     _alias(p, "--trace", "--out", "out", metavar="FILE")
     _alias(p, "--no-progress", "-q/--quiet", "quiet", nargs=0, const=True)
-    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    p.add_argument("--seed", type=_count, default=0, help="seed of the measurement noise")
     e = p.add_argument_group("state estimation")
     e.add_argument(
         "--estimator",
@@ -226,20 +274,20 @@ def _sim_parser(sub) -> None:
     )
     g.add_argument(
         "--delay",
-        type=int,
+        type=_count,
         default=0,
         help="actuation delay in control periods (the controller compensates it)",
     )
     g.add_argument(
         "--wind",
-        type=float,
+        type=_finite,
         nargs=3,
         default=(0.0, 0.0, 0.0),
         metavar=("FX", "FY", "FZ"),
         help="constant world force on the vehicle (N)",
     )
-    g.add_argument("--payload", type=float, default=0.0, help="mass added to the body (kg)")
-    g.add_argument("--friction", type=float, default=1.0, help="factor on all friction")
+    g.add_argument("--payload", type=_finite, default=0.0, help="mass added to the body (kg)")
+    g.add_argument("--friction", type=_positive, default=1.0, help="factor on all friction")
     p.set_defaults(func=_run_sim)
 
 
@@ -250,8 +298,8 @@ def _noise(text: str) -> tuple[str | None, float]:
         std = float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected NAME=STD or STD, got {text!r}") from None
-    if not std >= 0:
-        raise argparse.ArgumentTypeError(f"a noise std must be >= 0, got {text!r}")
+    if not 0 <= std < float("inf"):
+        raise argparse.ArgumentTypeError(f"a noise std must be >= 0 and finite, got {text!r}")
     if not eq:
         warnings.warn(
             "--noise STD (one std for every state, in mixed units) is deprecated and will be "
@@ -314,30 +362,33 @@ def _bench_parser(sub) -> None:
     _alias(p, "--loop-methods", "--loop-method", "loop_method", append=True, metavar="SPEC;SPEC")
     p.add_argument(
         "--loop-intervals",
-        type=int,
+        type=_positive_int,
         default=None,
         metavar="N",
         help="closed-loop horizon intervals (default: each scenario's own)",
     )
-    _alias(p, "--loop-N", "--loop-intervals", "loop_intervals", type=int, metavar="N")
+    _alias(p, "--loop-N", "--loop-intervals", "loop_intervals", type=_positive_int, metavar="N")
     p.add_argument(
         "--repeat",
-        type=int,
+        type=_positive_int,
         default=None,
         help="timed solves after one warm-up (default 5, --quick 3)",
     )
     p.add_argument(
         "--period",
-        type=float,
+        type=_positive,
         default=None,
         help="control period [s] a closed-loop step must meet (default: its dt)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of every cell")
+    p.add_argument("--seed", type=_count, default=0, help="seed of every cell")
     p.add_argument(
         "--no-baseline", action="store_true", help="leave out the plain-CasADi baseline cells"
     )
     p.add_argument(
-        "--tol", type=float, default=None, help="accuracy error a best cell may have (default 1e-2)"
+        "--tol",
+        type=_positive,
+        default=None,
+        help="accuracy error a best cell may have (default 1e-2)",
     )
     p.add_argument("--out", metavar="FILE", help="write the results (.json, and .csv next to it)")
     p.add_argument(
@@ -345,7 +396,7 @@ def _bench_parser(sub) -> None:
         metavar="FILE",
         help="write a markdown report with tables and plots (PNGs next to it)",
     )
-    p.add_argument("--jobs", type=int, default=1, help="parallel workers")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="parallel workers")
     p.add_argument(
         "--executor",
         choices=("local", "ray", "dask"),

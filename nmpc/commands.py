@@ -98,7 +98,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     """Solve one library problem; print the summary (exit 1 if the solver failed)."""
     from .ocp.library import get_problem
     from .transcription import get_method, get_solver, resimulate, solve
-    from .transcription.base import parse_options
+    from .transcription.solvers import parse_solver_options
 
     ocp = get_problem(args.problem)
     x0 = ocp.meta.get("x0") if ocp.x0_parametric else None
@@ -107,7 +107,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         return solve_exact(ocp, args, x0)
     N = args.intervals if args.intervals is not None else ocp.meta.get("N", 50)
     method = get_method(args.method, N=N)
-    solver = get_solver(args.solver, **parse_options(args.solver_option))
+    solver = get_solver(args.solver, **parse_solver_options(args.solver_option, [args.solver]))
     sol = solve(ocp, method, x0=x0, solver=solver, compiled=args.compiled, verbose=args.verbose)
     print(f"problem     {args.problem}: {ocp.meta.get('description', '')}")
     print(sol.summary())

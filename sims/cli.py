@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from nmpc.mpc.estimation import block_slices
-from nmpc.transcription.base import parse_options
+from nmpc.transcription.solvers import parse_solver_options
 
 if TYPE_CHECKING:
     from .runner import Run
@@ -215,7 +215,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
             estimator=estimator,
             measure=measure,
             progress=not args.quiet,
-            options=parse_options(args.solver_option),
+            options=parse_solver_options(args.solver_option, [args.solver]),
             verbose=args.verbose,
             callback=video_callback(recorder, stride) if recorder else None,
             solver=args.solver,

@@ -60,11 +60,6 @@ def parse_spec(spec: str) -> tuple[str, dict]:
     return name.strip(), options
 
 
-def parse_options(items: list[str]) -> dict:
-    """Command-line options ['max_iter=100', 'tol=1e-8'] -> {'max_iter': 100, 'tol': 1e-08}."""
-    return parse_spec("x:" + ",".join(items))[1] if items else {}
-
-
 def _split_top_level(text: str) -> list[str]:
     """Split at commas outside brackets: 'a=1,b=(1,2)' -> ['a=1', 'b=(1,2)']."""
     parts, depth, start = [], 0, 0

@@ -82,6 +82,52 @@ def get_solver(solver: str | Solver | type[Solver] = "ipopt", **options) -> Solv
     raise TypeError(f"solver must be a name, a Solver class or instance, got {solver!r}")
 
 
+def parse_solver_options(items: list[str], solvers: list[str] | None = None) -> dict:
+    """Command-line options ['max_iter=50', 'mu_strategy=adaptive'] -> {'max_iter': 50, ...},
+    each value parsed into the type its option has in the first of 'solvers' (specs, default
+    ipopt) that takes it: int, float, bool (true/false, 1/0) or str as written. A name none
+    of them takes is a ValueError that suggests the closest valid names."""
+    classes = [type(get_solver(s)) for s in (solvers or ["ipopt"])]
+    options = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not eq or not key:
+            raise ValueError(f"--solver-option {item!r} is not KEY=VALUE")
+        kind = next((k for c in classes if (k := c.option_type(key)) is not None), None)
+        if kind is None:
+            names = {n for c in classes for n in {**c.option_types(), **c.native_option_types()}}
+            raise ValueError(
+                f"--solver-option {item!r}: {', '.join(c.name for c in classes)} "
+                f"{'has' if len(classes) == 1 else 'have'} no option {key!r}"
+                f"{closest(key, sorted(names))}"
+            )
+        try:
+            options[key] = option_from_text(key, value, kind)
+        except ValueError as err:
+            raise ValueError(f"--solver-option {item!r}: {err}") from None
+    return options
+
+
+def option_from_text(name: str, value: str, kind: str):
+    """'value' as the option type 'kind' ('int', 'float', 'bool', 'str...'; any other type
+    as a Python literal, else the string itself), or a ValueError naming the option."""
+    base = kind.split(":")[0]
+    try:
+        if base == "int":
+            return int(value)
+        if base == "float":
+            return float(value)
+        if base == "bool":
+            words = {"true": True, "false": False, "1": True, "0": False}
+            return words[value.lower()]
+    except (ValueError, KeyError):
+        raise ValueError(f"solver option {name!r} must be {base}, got {value!r}") from None
+    if base == "str":
+        return value
+    return parse_spec(f"x:{name}={value}")[1][name]
+
+
 class SolveResult:
     """What one solve returned, for every solver alike.
 
@@ -264,6 +310,15 @@ class Solver(ABC):
     def native_option_type(cls, name: str) -> str | None:
         """The type of one of the plugin's own options, None if it has no such option."""
         return cls.native_option_types().get(name)
+
+    @classmethod
+    def option_type(cls, name: str) -> str | None:
+        """The type of the option 'name' (CasADi's, or the plugin's bare or prefixed), None
+        if the solver has no such option."""
+        kind = cls.casadi_option_types().get(name)
+        if kind is None and cls.native is not None:
+            kind = cls.native_option_type(name.removeprefix(f"{cls.native}."))
+        return kind
 
     @classmethod
     def option_types(cls) -> dict[str, str]:
