@@ -69,6 +69,11 @@ class StepInfo:
         self._cost = value
 
     @property
+    def message(self) -> str:
+        """The solver's whole message (its error text when it raised; '' without a result)."""
+        return "" if self.result is None else self.result.message
+
+    @property
     def outcome(self) -> str:
         """The outcome, the same for every solver."""
         return self._outcome if self.result is None else self.result.outcome

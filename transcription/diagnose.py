@@ -81,12 +81,13 @@ def explain(sol, w0: np.ndarray) -> None:
     if failed:
         w = sol.result.w if np.all(np.isfinite(sol.result.w)) else w0
         msg = diagnose(nlp, w, p)
-        sol.diagnosis = (
-            f"at the last iterate, {msg}"
-            if msg
-            else "the functions and their first derivatives are finite at the last iterate: "
-            "the invalid number came from a trial step or the Hessian"
-        )
+        if msg:
+            sol.diagnosis = f"at the last iterate, {msg}"
+        elif sol.outcome == "invalid_number":
+            sol.diagnosis = (
+                "the functions and their first derivatives are finite at the last iterate: "
+                "the invalid number came from a trial step or the Hessian"
+            )
 
 
 def diagnose_start(nlp: NLP, w0: np.ndarray, p: np.ndarray) -> str | None:

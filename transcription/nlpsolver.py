@@ -188,10 +188,12 @@ class NLPSolver:
         except RuntimeError as err:  # the solver raised before it recorded anything
             stats, outcome, status, failed_status = {}, "error", "", False
             raised = raised or err
+        started = status not in ("", "Unset")  # the solver ran (else: refused its inputs)
         if not failed_status:  # an error, not a status: keep its whole text
             message = str(raised)
             outcome = "error"
-            status = status or "Error: " + (message.strip().splitlines() or [""])[-1]
+            if not started:
+                status = "Error: " + (message.strip().splitlines() or [""])[-1]
         else:
             message = status
         finite = failed_status and bool(np.isfinite(b["x"]).all())
@@ -205,7 +207,7 @@ class NLPSolver:
             "outcome": outcome,
             "status": status,
             "message": message,
-            "iterations": int(stats.get("iter_count", 0)),
+            "iterations": int(stats.get("iter_count", 0)) if started else 0,
             "stats": stats,
         }
 
