@@ -391,7 +391,7 @@ class OCP:
         ``(times, values)`` (linearly interpolated), or a ``Signal``. Backends sample it at
         every time where they evaluate costs or constraints, including the terminal node.
         """
-        sig = as_signal(signal, size)
+        sig = as_signal(signal, validate.optional(validate.integer, size, "reference size", 1))
         sym = self._declare(self.references, name, sig.size, None, None, None, None)
         self.signals[name] = sig
         return sym

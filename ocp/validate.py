@@ -126,6 +126,8 @@ def array(value, name: str) -> np.ndarray:
     booleans, complex numbers and other objects are a TypeError."""
     if isinstance(value, (str, bytes)) or is_bool(value):
         raise TypeError(f"{name} must be numbers, got {given(value)}")
+    if isinstance(value, (list, tuple)) and any(map(is_bool, np.ravel(np.array(value, object)))):
+        raise TypeError(f"{name} must be numbers, not booleans, got {given(value)}")
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError, RuntimeError):  # a ragged sequence, a symbolic value

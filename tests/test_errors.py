@@ -1,4 +1,5 @@
-"""Bad input gets a clear error naming the problem (issue 2, item 5)."""
+"""Bad input gets a clear error naming the problem (issue 2, item 5): the cases that need a
+whole problem; the argument checks of every entry point are rows of test_bad_inputs.py."""
 
 import casadi as ca
 import numpy as np
@@ -32,34 +33,12 @@ def test_dynamics_of_wrong_shape():
         solve(ocp)
 
 
-def test_initial_state_of_wrong_shape():
-    ocp, x, u = small()
-    with pytest.raises(ValueError, match="initial state must have 2 entries, got 3"):
-        ocp.initial_state([1, 2, 3])
-
-
-def test_non_casadi_expressions():
-    ocp, x, u = small()
-    with pytest.raises(TypeError, match="dynamics must be a CasADi expression"):
-        ocp.dynamics("x[1], u")
-    with pytest.raises(TypeError, match="MX"):
-        ocp.running_cost(ca.MX.sym("z") ** 2)
-
-
 def test_undeclared_symbol():
     ocp, x, u = small()
     z = ca.SX.sym("z")
     ocp.dynamics(ca.vertcat(x[1], u * z))
     with pytest.raises(ValueError, match=r"did not declare.*\['z'\]"):
         solve(ocp)
-
-
-def test_inverted_bounds():
-    ocp = OCP()
-    with pytest.raises(ValueError, match=r"infeasible bounds on u\[1\]: lb = 2.0 > ub = 1.0"):
-        ocp.control("u", 2, lb=[0, 2], ub=[1, 1])
-    with pytest.raises(ValueError, match="0 < lb <= ub"):
-        ocp.free_time(3.0, 1.0)
 
 
 def test_initial_state_outside_bounds():
@@ -73,16 +52,6 @@ def test_initial_state_outside_bounds():
         solve(ocp)
 
 
-def test_unknown_backend_and_option():
-    ocp = get_problem("linear_quadratic")
-    with pytest.raises(ValueError, match="unknown transcription 'rk45'"):
-        solve(ocp, "rk45")
-    with pytest.raises(TypeError, match="no option"):
-        solve(ocp, "collocation", degrees=3)
-    with pytest.raises(ValueError, match="degree must be an integer from 1 to 9"):
-        solve(ocp, "collocation", degree=12)
-
-
 def test_infeasible_problem_returns_a_failed_solution():
     ocp = get_problem("min_time_double_integrator")
     ocp.free_time(0.5, 1.5, 1.0)  # T* = 2 is out of reach
@@ -92,7 +61,7 @@ def test_infeasible_problem_returns_a_failed_solution():
     assert "FAILED" in sol.summary()
 
 
-def test_nan_initial_state_and_missing_parameter():
+def test_missing_initial_state_and_parameter():
     ocp = OCP()
     x = ocp.state("x")
     u = ocp.control("u")
@@ -101,8 +70,6 @@ def test_nan_initial_state_and_missing_parameter():
     ocp.running_cost(u**2 + x**2)
     ocp.initial_state()
     ocp.horizon(1.0)
-    with pytest.raises(ValueError, match="x0 contains NaN"):
-        solve(ocp, x0=[np.nan], params={"k": 1.0})
     with pytest.raises(ValueError, match="parametric initial state"):
         solve(ocp, params={"k": 1.0})
     with pytest.raises(ValueError, match="parameter 'k' has no value"):
