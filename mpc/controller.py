@@ -7,6 +7,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from nmpc.ocp.validate import finite_vector, integer, positive, real
+
 
 class StepInfo:
     """What the last 'step' did: the solver's status and outcome (see
@@ -135,11 +137,15 @@ class Feedback(Controller):
     """A state-feedback policy u = policy(x, t) as a controller (for example an HJB policy)."""
 
     def __init__(self, policy, nx: int, nu: int, dt: float) -> None:
-        self.policy, self.nx, self.nu, self.dt = policy, nx, nu, float(dt)
+        if not callable(policy):
+            raise TypeError(f"policy must be a function of (x, t), got {policy!r}")
+        self.policy, self.dt = policy, positive(dt, "dt")
+        self.nx, self.nu = integer(nx, "nx", minimum=1), integer(nu, "nu", minimum=1)
         self.last = StepInfo()
 
     def step(self, x: np.ndarray, t: float = 0.0) -> np.ndarray:
-        u = np.asarray(self.policy(np.asarray(x, float), t), float).ravel()
+        x, t = finite_vector(x, "measured state", self.nx), real(t, "t")
+        u = np.asarray(self.policy(x, t), float).ravel()
         if u.size != self.nu:
             raise ValueError(f"the policy returned {u.size} controls, expected {self.nu}")
         return u

@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.ocp.validate import finite_vector, integer, nonnegative
+from nmpc.ocp.validate import finite_vector, integer, nonnegative, real
 
 from .controller import Controller
 from .discrete import model_dynamics, sampled_model
@@ -131,8 +131,9 @@ class DelayCompensation(Controller):
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Predict the state at t + tau over the buffer; solve the inner controller there."""
         x = finite_vector(x, "measured state", self.nx)
+        t = real(t, "t")
         tau = self.tau()
-        xp = self.predict(x, float(t), tau, params) if tau > 0 else x
+        xp = self.predict(x, t, tau, params) if tau > 0 else x
         start = time.perf_counter()
         if params is None:
             u = self.controller.step(xp, t + tau)

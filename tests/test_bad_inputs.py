@@ -20,7 +20,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nmpc.cli import main
-from nmpc.mpc import EKF, MHE, MPC, LinearMPC, ModelPlant, closed_loop
+from nmpc.mpc import (
+    EKF,
+    MHE,
+    MPC,
+    DelayCompensation,
+    Feedback,
+    LinearMPC,
+    ModelPlant,
+    closed_loop,
+)
 from nmpc.mpc.ilqr import ILQR
 from nmpc.mpc.lqr import LQR
 from nmpc.mpc.trace import Trace
@@ -339,6 +348,18 @@ ROWS: list[Row] = [
         ValueError,
         "did you mean 'adaptive'",
     ),
+    row(
+        "solve option out of its range",
+        lambda e: solve(e.fixed, options={"max_iter": -1}),
+        ValueError,
+        "'max_iter' must satisfy 0 <= max_iter, got -1",
+    ),
+    row(
+        "solve prefixed option out of its range",
+        lambda e: solve(e.fixed, options={"ipopt.tol": 0.0}),
+        ValueError,
+        "'tol' must satisfy 0 < tol",
+    ),
     row("solve spec option", lambda e: solve(e.fixed, solver="ipopt:foo=1"), ValueError, "foo"),
     row("solve unknown solver", lambda e: solve(e.fixed, solver="ipopd"), ValueError, "ipopd"),
     row("solve unknown method", lambda e: solve(e.fixed, "rk45"), ValueError, "'rk45'"),
@@ -391,6 +412,20 @@ ROWS: list[Row] = [
     row("step x NaN", lambda e: e.mpc.step([NAN, 0.0]), ValueError, "measured state"),
     row("step x wrong shape", lambda e: e.mpc.step([0.0, 0, 0]), ValueError, "measured state"),
     row("step x a string", lambda e: e.mpc.step("ab"), TypeError, "measured state"),
+    row("Feedback dt zero", lambda e: Feedback(lambda x, t: x[:1], 2, 1, 0.0), ValueError, "dt"),
+    row("Feedback policy", lambda e: Feedback("policy", 2, 1, 0.1), TypeError, "policy"),
+    row(
+        "Feedback step t NaN",
+        lambda e: Feedback(lambda x, t: x[:1], 2, 1, 0.1).step(np.zeros(2), NAN),
+        ValueError,
+        "t must be",
+    ),
+    row(
+        "delayed step t NaN",
+        lambda e: DelayCompensation(e.mpc, e.free, 1).step(np.zeros(2), t=NAN),
+        ValueError,
+        "t must be",
+    ),
     # -- LQR, iLQR, linear MPC ------------------------------------------------------------------
     row(
         "LQR dt zero",

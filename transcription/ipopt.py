@@ -26,9 +26,9 @@ _OUTCOMES = {
 
 
 @functools.cache
-def ipopt_options() -> dict[str, str]:
-    """Ipopt's own options with their types ('int', 'float', 'str:a|b|...'), from the
-    documentation the Ipopt inside CasADi writes of itself (print_options_documentation)."""
+def ipopt_documentation() -> str:
+    """The documentation of every option that the Ipopt inside CasADi writes of itself
+    (print_options_documentation, doxygen mode)."""
     x = ca.SX.sym("x")
     fd, path = tempfile.mkstemp(suffix=".txt", prefix="nmpc-ipopt-")
     os.close(fd)
@@ -47,8 +47,15 @@ def ipopt_options() -> dict[str, str]:
             text = fh.read()
     finally:
         os.remove(path)
+    return text
+
+
+@functools.cache
+def ipopt_options() -> dict[str, str]:
+    """Ipopt's own options with their types ('int', 'float', 'str:a|b|...'), from its
+    documentation."""
     types = {"sb": "str:yes|no"}  # an undocumented switch (the banner)
-    for block in text.split("\\anchor OPT_")[1:]:
+    for block in ipopt_documentation().split("\\anchor OPT_")[1:]:
         name = block.split("\n", 1)[0].strip()
         kind = re.search(r"this (integer|real|string) option", block)
         if kind is None:
@@ -62,6 +69,39 @@ def ipopt_options() -> dict[str, str]:
     return types
 
 
+#: one side of a documented range: 'lo <' or 'lo &le;' before the name, '< hi' or '&le; hi' after
+_RANGE = re.compile(
+    r"valid range for this (?:integer|real) option is (?:(\S+) (<|&le;) )?(\w+)(?: (<|&le;) (\S+))?"
+)
+
+
+@functools.cache
+def ipopt_ranges() -> dict[str, tuple[float, bool, float, bool]]:
+    """(lower, lower inclusive, upper, upper inclusive) of Ipopt's numeric options, where its
+    documentation states a finite bound ('0 &le; max_iter', '0 < mu_init')."""
+    ranges = {}
+    for m in _RANGE.finditer(ipopt_documentation()):
+        lo, lo_op, name, hi_op, hi = m.groups()
+        lo = -float("inf") if lo is None else float(lo.replace("+inf", "inf"))
+        hi = float("inf") if hi is None else float(hi.replace("+inf", "inf"))
+        if lo > -float("inf") or hi < float("inf"):
+            ranges[name] = (lo, lo_op == "&le;", hi, hi_op == "&le;")
+    return ranges
+
+
+def check_range(name: str, value, owner: str) -> None:
+    """A ValueError if the number 'value' of Ipopt's option 'name' is outside its range."""
+    if name not in ipopt_ranges() or isinstance(value, (bool, str)):
+        return
+    lo, lo_in, hi, hi_in = ipopt_ranges()[name]
+    below = value < lo or (value == lo and not lo_in)
+    above = value > hi or (value == hi and not hi_in)
+    if below or above or value != value:
+        low = f"{lo:g} {'<=' if lo_in else '<'} " if lo > -float("inf") else ""
+        high = f" {'<=' if hi_in else '<'} {hi:g}" if hi < float("inf") else ""
+        raise ValueError(f"{owner} option {name!r} must satisfy {low}{name}{high}, got {value}")
+
+
 @register_solver("ipopt")
 class Ipopt(Solver):
     """Ipopt, the interior-point method (the default and the reference)."""
@@ -72,6 +112,9 @@ class Ipopt(Solver):
     @classmethod
     def native_option_types(cls) -> dict[str, str]:
         return ipopt_options()
+
+    def check_native_value(self, key: str, value, owner: str) -> None:
+        check_range(key, value, owner)
 
     def quiet_options(self, verbose: bool) -> dict:
         return {"print_time": False, "ipopt": {"print_level": 5 if verbose else 0, "sb": "yes"}}

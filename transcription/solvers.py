@@ -364,6 +364,11 @@ class Solver(ABC):
         kind = self.native_option_type(key)
         types = {key: kind} if kind is not None else self.native_option_types()
         check_option(key, value, types, f"{owner} ({self.native})")
+        self.check_native_value(key, value, f"{owner} ({self.native})")
+
+    def check_native_value(self, key: str, value, owner: str) -> None:  # noqa: B027 - optional
+        """Hook for plugins that know the valid values of their own options (default: any
+        value of the right type)."""
 
     # -- what a plugin states ------------------------------------------------------------
     def quiet_options(self, verbose: bool) -> dict:
