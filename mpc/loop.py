@@ -173,15 +173,15 @@ def closed_loop(
 
 
 def reference_values(reference: Callable, t: np.ndarray, nx: int) -> np.ndarray:
-    """reference(t) as a (len(t), nx) array (a 1-D result is taken for one state), or a
-    ValueError naming its shape."""
+    """reference(t) as a (len(t), m) array of the first m <= nx states (a 1-D result is
+    taken for one state only when there is one), or a ValueError naming its shape."""
     ref = array(reference(t), "reference(t)")
     if ref.ndim == 1 and nx == 1:
         ref = ref[:, None]
-    if ref.shape != (t.size, nx):
+    if ref.ndim != 2 or ref.shape[0] != t.size or not 1 <= ref.shape[1] <= nx:
         raise ValueError(
-            f"reference(t) must return shape ({t.size}, {nx}) for {t.size} times and {nx} "
-            f"states, got {ref.shape}"
+            f"reference(t) must return shape ({t.size}, m) for {t.size} times and the first "
+            f"m <= {nx} states, got {ref.shape}"
         )
     return ref
 

@@ -100,13 +100,18 @@ class Trace:
         self, components: slice | list[int] | None = None, start: float = 0.0
     ) -> float:
         """sqrt(mean ||x_i - ref_i||^2) over t_i >= start (see 'window') on the given state
-        components, of the true states where the plant reports them (else the measured)."""
+        components (of the first m that the reference gives), of the true states where the
+        plant reports them (else the measured)."""
         if self.ref is None:
             raise ValueError("this trace has no reference")
         x = self.x if self.x_true is None else self.x_true
-        if self.ref.shape != x.shape:
-            raise ValueError(f"the reference has shape {self.ref.shape}, the states {x.shape}")
-        idx = _components(components, x.shape[1])
+        r = self.ref
+        if r.ndim != 2 or r.shape[0] != x.shape[0] or r.shape[1] > x.shape[1]:
+            raise ValueError(
+                f"the reference has shape {r.shape}; it must be ({x.shape[0]}, m), one row per "
+                f"time and a column for each of the first m <= {x.shape[1]} states"
+            )
+        idx = _components(components, r.shape[1])
         sel = self.window(real(start, "start"))
         return _rmse(x[sel][:, idx] - self.ref[sel][:, idx])
 

@@ -551,7 +551,7 @@ ROWS: list[Row] = [
         "loop reference of the wrong shape",
         lambda e: closed_loop(e.mpc, e.plant, steps=1, reference=lambda t: np.zeros(len(t))),
         ValueError,
-        "reference(t) must return shape (2, 2)",
+        "reference(t) must return shape (2, m)",
         cheap=False,
     ),
     row(
@@ -599,7 +599,7 @@ ROWS: list[Row] = [
             t=np.zeros(3), x=np.zeros((3, 2)), u=np.zeros((2, 1)), ref=np.zeros(3)
         ).tracking_rmse(),
         ValueError,
-        "reference has shape (3,)",
+        "reference has shape (3,); it must be (3, m)",
     ),
     # -- the command line -----------------------------------------------------------------------
     row("solve -N 0", lambda e: cli("solve", "linear_quadratic", "-N", "0"), UsageError, "-N"),
