@@ -165,12 +165,13 @@ def run(
     """
     dt = dt or scn.dt
     start = time.perf_counter()
-    ctrl = make_controller(
-        scn, method, N, dt, options=options, verbose=verbose, solver=solver, compiled=compiled
-    )
+    # the estimator first: its measurement names are checked before the controller is built
     est = None if estimator is None else make_estimator(scn, estimator, measure, dt)
     if est is None and measure is not None:
         raise ValueError("measuring only some quantities needs an estimator (ekf or mhe)")
+    ctrl = make_controller(
+        scn, method, N, dt, options=options, verbose=verbose, solver=solver, compiled=compiled
+    )
     build_time = time.perf_counter() - start
     plant = scn.plant
     plant.reset(scn.x0)

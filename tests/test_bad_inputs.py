@@ -602,6 +602,33 @@ ROWS: list[Row] = [
         "reference has shape (3,); it must be (3, m)",
     ),
     # -- the command line -----------------------------------------------------------------------
+    row("solve unknown problem", lambda e: cli("solve", "nosuch"), UsageError, "'nosuch'"),
+    row(
+        "solve --method unknown",
+        lambda e: cli("solve", "linear_quadratic", "--method", "rk45"),
+        UsageError,
+        "unknown transcription 'rk45'",
+    ),
+    row("sim unknown scenario", lambda e: cli("sim", "car", "--scenario", "x"), UsageError, "'x'"),
+    row(
+        "sim unknown estimator",
+        lambda e: cli("sim", "car", "--estimator", "ukf"),
+        UsageError,
+        "--estimator",
+    ),
+    row(
+        "sim unknown measurement",
+        lambda e: cli("sim", "car", "--measure", "altitude"),
+        UsageError,
+        "unknown measurement 'altitude'",
+    ),
+    row("sim unknown solver", lambda e: cli("sim", "car", "--solver", "ipopd"), UsageError, "ipop"),
+    row(
+        "bench unknown problem",
+        lambda e: cli("bench", "--problems", "nosuch"),
+        UsageError,
+        "['nosuch']",
+    ),
     row("solve -N 0", lambda e: cli("solve", "linear_quadratic", "-N", "0"), UsageError, "-N"),
     row("solve -N -5", lambda e: cli("solve", "linear_quadratic", "-N", "-5"), UsageError, "-N"),
     row(
@@ -806,7 +833,7 @@ def test_a_solver_that_refuses_its_bounds_keeps_its_whole_message():
 values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(
     n=st.integers(1, 4),
     lb=st.one_of(st.none(), values, st.lists(values, min_size=1, max_size=5)),
@@ -838,7 +865,7 @@ def test_state_bounds_are_accepted_exactly_when_some_value_satisfies_them(n, lb,
         assert not ocp.states
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
 @given(x0=st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=4))
 def test_an_initial_state_is_accepted_exactly_when_finite_of_the_state_size(x0):
     ocp, _, _ = declared()
