@@ -833,20 +833,48 @@ def test_a_solver_that_refuses_its_bounds_keeps_its_whole_message():
 values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5))
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, database=None)
+def declare_state(ocp: OCP, n: int, lb, ub) -> tuple[np.ndarray, np.ndarray]:
+    ocp.state("x", n, lb=lb, ub=ub)
+    return ocp.states[0].lb, ocp.states[0].ub
+
+
+def declare_path_constraint(ocp: OCP, n: int, lb, ub) -> tuple[np.ndarray, np.ndarray]:
+    ocp.path_constraint(ocp.state("z", n), lb=lb, ub=ub)
+    return ocp.path[0].lb, ocp.path[0].ub
+
+
+def declare_final_constraint(ocp: OCP, n: int, lb, ub) -> tuple[np.ndarray, np.ndarray]:
+    ocp.final_constraint(ocp.state("z", n), lb=lb, ub=ub)
+    return ocp.final[0].lb, ocp.final[0].ub
+
+
+#: (declaration, its default (lb, ub), the name its errors give)
+DECLARATIONS = [
+    (declare_state, (-np.inf, np.inf), "x"),
+    (declare_path_constraint, (-np.inf, 0.0), "path constraint 0"),
+    (declare_final_constraint, (0.0, 0.0), "final constraint"),
+]
+
+
+@pytest.mark.parametrize(
+    "declare, default, name", DECLARATIONS, ids=[d[0].__name__ for d in DECLARATIONS]
+)
+@settings(max_examples=120, deadline=None, derandomize=True, database=None)
 @given(
     n=st.integers(1, 4),
     lb=st.one_of(st.none(), values, st.lists(values, min_size=1, max_size=5)),
     ub=st.one_of(st.none(), values, st.lists(values, min_size=1, max_size=5)),
 )
-def test_state_bounds_are_accepted_exactly_when_some_value_satisfies_them(n, lb, ub):
-    def as_array(v, default):
+def test_bounds_are_accepted_exactly_when_some_value_satisfies_them(
+    declare, default, name, n, lb, ub
+):
+    def as_array(v, fill):
         if v is None:
-            return np.full(n, default)
+            return np.full(n, fill)
         a = np.asarray(v, dtype=float).ravel()
         return np.full(n, a[0]) if a.size == 1 else a
 
-    lo, hi = as_array(lb, -np.inf), as_array(ub, np.inf)
+    lo, hi = as_array(lb, default[0]), as_array(ub, default[1])
     valid = (
         lo.size == n
         and hi.size == n
@@ -856,13 +884,14 @@ def test_state_bounds_are_accepted_exactly_when_some_value_satisfies_them(n, lb,
     )
     ocp = OCP()
     if valid:
-        ocp.state("x", n, lb=lb, ub=ub)
-        np.testing.assert_array_equal(ocp.states[0].lb, lo)
-        np.testing.assert_array_equal(ocp.states[0].ub, hi)
+        got_lo, got_hi = declare(ocp, n, lb, ub)
+        np.testing.assert_array_equal(got_lo, lo)
+        np.testing.assert_array_equal(got_hi, hi)
     else:
-        with pytest.raises(ValueError, match=r"\bx\b"):
-            ocp.state("x", n, lb=lb, ub=ub)
-        assert not ocp.states
+        with pytest.raises(ValueError) as info:
+            declare(ocp, n, lb, ub)
+        assert name in str(info.value)
+        assert not ocp.path and not ocp.final and (name != "x" or not ocp.states)
 
 
 @settings(max_examples=100, deadline=None, derandomize=True, database=None)
