@@ -204,6 +204,8 @@ class MPC(Controller):
         x = self._measured(x)
         if type(t) is not float or not math.isfinite(t):
             t = real(t, "t")
+        if params is not None and not isinstance(params, dict):
+            raise TypeError(f"params must be a dict of parameter values, got {params!r}")
         p = self.parameters(x, t, params)
         b = self._b
         if self._accepted is not None and self.warm_start:

@@ -409,6 +409,7 @@ ROWS: list[Row] = [
     row("step t NaN", lambda e: e.mpc.step(np.zeros(2), t=NAN), ValueError, "t must be"),
     row("step t inf", lambda e: e.mpc.step(np.zeros(2), t=INF), ValueError, "t must be"),
     row("step t a string", lambda e: e.mpc.step(np.zeros(2), t="0"), TypeError, "t must be"),
+    row("step params a list", lambda e: e.mpc.step(np.zeros(2), 0.0, [1]), TypeError, "params"),
     row("step x NaN", lambda e: e.mpc.step([NAN, 0.0]), ValueError, "measured state"),
     row("step x wrong shape", lambda e: e.mpc.step([0.0, 0, 0]), ValueError, "measured state"),
     row("step x a string", lambda e: e.mpc.step("ab"), TypeError, "measured state"),
