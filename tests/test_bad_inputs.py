@@ -907,3 +907,16 @@ def test_an_initial_state_is_accepted_exactly_when_finite_of_the_state_size(x0):
         with pytest.raises(ValueError, match="initial state"):
             ocp.initial_state(x0)
         assert ocp.x0 is None
+
+
+def test_a_controller_step_keeps_the_solvers_whole_message():
+    mpc = MPC(double_integrator(), N=5, dt=0.1)
+    lbx = mpc.solver.buffers["lbx"].copy()
+    lbx[4] = np.inf
+    mpc.solver.set_bounds(lbw=lbx)
+    u = mpc.step(np.array([1.0, 0.0]))
+    info = mpc.last
+    assert not info.success and info.fallback and info.outcome == "error"
+    assert "Ill-posed problem detected: LBX[4]" in info.message
+    assert "Ill-posed problem detected: LBX[4]" in info.status
+    np.testing.assert_array_equal(u, [0.0])  # no plan yet: the control guess
