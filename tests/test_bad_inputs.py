@@ -326,6 +326,16 @@ ROWS: list[Row] = [
     row("solve x0 NaN", lambda e: solve(e.free, x0=[NAN, 0]), ValueError, "x0"),
     row("solve x0 inf", lambda e: solve(e.free, x0=[INF, 0]), ValueError, "x0"),
     row("solve x0 a string", lambda e: solve(e.free, x0="ab"), TypeError, "x0"),
+    row(
+        "solve x0 of a fixed OCP",
+        lambda e: solve(e.fixed, x0=[0, 0]),
+        ValueError,
+        "fixes its initial",
+    ),
+    row("solve no x0 for a free OCP", lambda e: solve(e.free), ValueError, "pass x0"),
+    row(
+        "solve x0 wrong shape", lambda e: solve(e.free, x0=[0, 0, 0]), ValueError, "x0 must have 2"
+    ),
     row("solve params a list", lambda e: solve(e.fixed, params=[1]), TypeError, "params"),
     row("solve compiled 1", lambda e: solve(e.fixed, compiled=1), TypeError, "compiled"),
     row("solve options a list", lambda e: solve(e.fixed, options=[1]), TypeError, "options"),

@@ -255,6 +255,22 @@ def shift_matrix(slots: list[Slot], n: int, dtau: float) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
 
+def initial_state_argument(pr, x0) -> np.ndarray | None:
+    """The x0 given at solve time for the OCP or CompiledOCP 'pr': finite with nx entries
+    where the initial state is a parameter, None where it is fixed (a given x0 is then a
+    ValueError, as a missing one is for a parametric initial state)."""
+    if pr.x0_parametric:
+        if x0 is None:
+            raise ValueError(f"OCP {pr.name!r} has a parametric initial state: pass x0=...")
+        return finite_vector(x0, "x0", pr.nx)
+    if x0 is not None:
+        raise ValueError(
+            f"OCP {pr.name!r} fixes its initial state; call ocp.initial_state() without a value "
+            "to make it a parameter set at solve time"
+        )
+    return None
+
+
 def nlp_parameters(
     nlp: NLP,
     x0: np.ndarray | None = None,
@@ -265,15 +281,9 @@ def nlp_parameters(
     pr = nlp.prob
     t0 = pr.t0 if t0 is None else real(t0, "t0")
     parts = [np.array([t0])]
-    if pr.x0_parametric:
-        if x0 is None:
-            raise ValueError(f"OCP {pr.name!r} has a parametric initial state: pass x0=...")
-        parts.append(finite_vector(x0, "x0", pr.nx))
-    elif x0 is not None:
-        raise ValueError(
-            f"OCP {pr.name!r} fixes its initial state; call ocp.initial_state() without a value "
-            "to make it a parameter set at solve time"
-        )
+    x0 = initial_state_argument(pr, x0)
+    if x0 is not None:
+        parts.append(x0)
     parts.append(pr.parameter_vector(params))
     if pr.nr:
         T = float(pr.time)

@@ -20,7 +20,7 @@ from .base import Transcription, get_method
 from .buffered import BufferedFunction
 from .diagnose import explain
 from .guess import check_guess, initial_guess
-from .nlp import nlp_parameters
+from .nlp import initial_state_argument, nlp_parameters
 from .refine import as_refinement, refine_mesh
 from .solution import Solution, solution_function
 from .solvers import Solver, get_solver
@@ -190,6 +190,7 @@ def solve(
     if not isinstance(ocp, OCP):
         raise TypeError(f"solve expects an OCP, got {type(ocp).__name__}")
     check_solve_arguments(x0, params, t0, guess, guess_in)
+    initial_state_argument(ocp, x0)
     flag(compiled, "compiled")
     rule = None if refine is None else as_refinement(refine)
     config = dict(solver=solver, options=options, compiled=compiled, verbose=verbose)
