@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from collections.abc import Iterable
 
 import numpy as np
@@ -29,13 +30,13 @@ def is_bool(value) -> bool:
 
 
 def is_integer(value) -> bool:
-    """An int or a NumPy integer, not a boolean."""
-    return isinstance(value, (int, np.integer)) and not is_bool(value)
+    """An integral number (int, a NumPy integer), not a boolean."""
+    return isinstance(value, numbers.Integral) and not is_bool(value)
 
 
 def is_real(value) -> bool:
-    """An int or a float (Python's or NumPy's), not a boolean."""
-    return is_integer(value) or isinstance(value, (float, np.floating))
+    """A real number (int, float, a NumPy scalar, a Fraction), not a boolean."""
+    return isinstance(value, numbers.Real) and not is_bool(value)
 
 
 def integer(value, name: str, minimum: int | None = None, maximum: int | None = None) -> int:
