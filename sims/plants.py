@@ -23,6 +23,7 @@ import mujoco  # imported after sims/__init__.py has chosen the OpenGL backend
 import numpy as np
 
 from nmpc.mpc.plant import Plant
+from nmpc.ocp.validate import array, choice, integer, positive, real, text, vector
 
 ASSETS = Path(__file__).parent / "assets"
 
@@ -57,10 +58,7 @@ def load_model(xml: str | Path) -> mujoco.MjModel:
 
 def _vector(value: object, n: int, what: str) -> np.ndarray:
     """``value`` as a finite float vector of ``n`` entries (shape (n,), (n, 1) or (1, n))."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{what} must be numeric, got {value!r}") from err
+    a = array(value, what)
     if a.shape not in ((n,), (n, 1), (1, n)):
         raise ValueError(f"{what} must have shape ({n},), got shape {a.shape}")
     a = a.reshape(n).copy()
@@ -144,26 +142,14 @@ class MujocoPlant(Plant):
     ) -> None:
         self.model = load_model(self.default_xml if xml is None else xml)
         if timestep is not None:
-            if not (np.isfinite(timestep) and timestep > 0):
-                raise ValueError(f"timestep must be positive, got {timestep}")
-            self.model.opt.timestep = timestep
+            self.model.opt.timestep = positive(timestep, "timestep")
         if integrator is not None:
-            if integrator.lower() not in INTEGRATORS:
-                raise ValueError(
-                    f"integrator must be one of {list(INTEGRATORS)}, got {integrator!r}"
-                )
-            self.model.opt.integrator = INTEGRATORS[integrator.lower()]
-        if int(delay) != delay or delay < 0:
-            raise ValueError(f"delay must be a non-negative whole number of steps, got {delay}")
-        self.delay = int(delay)
-        std = np.asarray(noise_std, dtype=float)
-        if std.shape not in ((), (self.nx,)):
-            raise ValueError(
-                f"noise_std must be a scalar or have {self.nx} entries, got {std.shape}"
-            )
-        std = np.broadcast_to(std, (self.nx,)).copy()
-        if not np.all(np.isfinite(std) & (std >= 0)):
-            raise ValueError(f"noise_std must be non-negative and finite, got {noise_std}")
+            key = choice(text(integrator, "integrator").lower(), "integrator", INTEGRATORS)
+            self.model.opt.integrator = INTEGRATORS[key]
+        self.delay = integer(delay, "delay", minimum=0)
+        std = vector(noise_std, "noise_std", self.nx, broadcast=True)
+        if (std < 0).any():
+            raise ValueError(f"noise_std must be non-negative, got {std.tolist()}")
         self.noise_std = std
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self.data = mujoco.MjData(self.model)
@@ -230,8 +216,7 @@ class MujocoPlant(Plant):
     def reset(self, x0: np.ndarray, t0: float = 0.0) -> np.ndarray:
         """Put the plant into state ``x0`` at time ``t0``; return the measured state."""
         x0 = _vector(x0, self.nx, "state")
-        if not np.isfinite(t0):
-            raise ValueError(f"t0 must be finite, got {t0}")
+        t0 = real(t0, "t0")
         mujoco.mj_resetData(self.model, self.data)
         self._write_state(x0)
         self.data.time = float(t0)
@@ -289,11 +274,8 @@ class MujocoPlant(Plant):
 
     def _substeps(self, dt: float) -> int:
         """Number of physics steps in ``dt``, which must be a positive multiple of the timestep."""
-        try:
-            dt = float(dt)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"dt must be a number, got {dt!r}") from err
-        steps = round(dt / self.timestep) if np.isfinite(dt) and dt > 0 else 0
+        dt = positive(dt, "dt")
+        steps = round(dt / self.timestep)
         if steps < 1 or abs(steps * self.timestep - dt) > 1e-9 * max(dt, 1.0):
             raise ValueError(
                 f"dt = {dt} s must be a positive whole multiple of the physics timestep "

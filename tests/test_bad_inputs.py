@@ -34,6 +34,7 @@ from nmpc.mpc.ilqr import ILQR
 from nmpc.mpc.lqr import LQR
 from nmpc.mpc.trace import Trace
 from nmpc.ocp import OCP
+from nmpc.sims.plants import CarPlant
 from nmpc.transcription import prepare, solve
 from nmpc.transcription.base import Transcription
 from nmpc.transcription.nlpsolver import NLPSolver
@@ -598,6 +599,15 @@ ROWS: list[Row] = [
         ValueError,
         "noise_std",
     ),
+    row("car dt negative", lambda e: CarPlant().apply([0.0, 0.0], -0.02), ValueError, "dt"),
+    row("car dt a string", lambda e: CarPlant().apply([0.0, 0.0], "0.02"), TypeError, "dt"),
+    row("car control text", lambda e: CarPlant().apply(["a", 0], 0.02), TypeError, "control"),
+    row("car reset t0 NaN", lambda e: CarPlant().reset(np.zeros(4), NAN), ValueError, "t0"),
+    row("car delay 1.5", lambda e: CarPlant(delay=1.5), TypeError, "delay"),
+    row("car delay a bool", lambda e: CarPlant(delay=True), TypeError, "delay"),
+    row("car timestep zero", lambda e: CarPlant(timestep=0.0), ValueError, "timestep"),
+    row("car integrator", lambda e: CarPlant(integrator="rk5"), ValueError, "did you mean 'rk4'"),
+    row("car noise negative", lambda e: CarPlant(noise_std=-0.1), ValueError, "noise_std"),
     # -- Trace ----------------------------------------------------------------------------------
     row("rmse start NaN", lambda e: e.trace.tracking_rmse(start=NAN), ValueError, "start"),
     row("rmse start text", lambda e: e.trace.tracking_rmse(start="0"), TypeError, "start"),

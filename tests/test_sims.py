@@ -227,7 +227,7 @@ def test_actuation_delay_noise_and_disturbances():
     assert launch(0.05) < 0.8 * launch(1.0)  # the driven wheels spin on a slippery floor
 
 
-def test_bad_inputs_raise_clear_value_errors():
+def test_bad_inputs_raise_clear_errors():
     quad, car = QuadrotorPlant(), CarPlant()
     with pytest.raises(ValueError, match=r"control must have shape \(4,\)"):
         quad.apply(np.zeros(3), 0.01)
@@ -239,7 +239,7 @@ def test_bad_inputs_raise_clear_value_errors():
         quad.reset(np.zeros(4))
     with pytest.raises(ValueError, match="state must be finite"):
         car.reset([0.0, np.nan, 0.0, 0.0])
-    with pytest.raises(ValueError, match="state must be numeric"):
+    with pytest.raises(TypeError, match="state must be numbers"):
         car.reset(["a", 0, 0, 0])
     with pytest.raises(ValueError, match="pitch"):
         quad.reset([0, 0, 1, 0, 0, 0, 0, 1.6, 0, 0, 0, 0])
