@@ -6,6 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .validate import array, vector
+
 
 class Signal:
     """r(t) as a vector of ``size``; ``signal(times)`` returns shape (len(times), size)."""
@@ -28,11 +30,16 @@ class Signal:
 
 def sampled(times, values) -> Signal:
     """Linear interpolation of samples ``values[i]`` at ``times[i]`` (held beyond the ends)."""
-    ts = np.asarray(times, dtype=float).ravel()
-    vs = np.asarray(values, dtype=float)
-    vs = vs.reshape(len(ts), -1) if vs.ndim != 2 else vs
-    if vs.shape[0] != ts.size:
-        raise ValueError(f"sampled reference: {ts.size} times but {vs.shape[0]} values")
+    ts = vector(times, "sampled reference times")
+    vs = array(values, "sampled reference values")
+    vs = vs.reshape(len(ts), -1) if vs.ndim != 2 and vs.size % max(ts.size, 1) == 0 else vs
+    if vs.ndim != 2 or vs.shape[0] != ts.size:
+        raise ValueError(
+            f"sampled reference: {ts.size} times but values of shape {vs.shape}; give "
+            f"({ts.size},) or ({ts.size}, n) values"
+        )
+    if not np.isfinite(vs).all():
+        raise ValueError("sampled reference values contain NaN or inf")
     if ts.size < 1 or np.any(np.diff(ts) <= 0):
         raise ValueError("sampled reference: times must be strictly increasing")
 
@@ -47,13 +54,16 @@ def as_signal(signal, size: int | None = None) -> Signal:
     if isinstance(signal, Signal):
         return signal
     if isinstance(signal, tuple) and len(signal) == 2:
-        return sampled(*signal)
+        sig = sampled(*signal)
+        if size is not None and sig.size != size:
+            raise ValueError(f"sampled reference has size {sig.size}, declared size {size}")
+        return sig
     if callable(signal):
         n = np.atleast_1d(np.asarray(signal(0.0), dtype=float)).size
         if size is not None and n != size:
             raise ValueError(f"reference signal has size {n}, declared size {size}")
         return Signal(lambda t: _call_vectorised(signal, t, n), n)
-    const = np.atleast_1d(np.asarray(signal, dtype=float)).ravel()
+    const = vector(signal, "constant reference")
     if size is not None and const.size != size:
         raise ValueError(f"constant reference has {const.size} values, declared size {size}")
     return Signal(lambda t: np.tile(const, (len(t), 1)), const.size)

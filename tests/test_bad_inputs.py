@@ -178,6 +178,25 @@ ROWS: list[Row] = [
         "parameter k",
     ),
     row("reference size bool", lambda e: OCP().reference("r", np.sin, True), TypeError, "size"),
+    row(
+        "reference samples of the wrong shape",
+        lambda e: OCP().reference("r", (np.linspace(0, 1, 5), np.zeros(3))),
+        ValueError,
+        "5 times but values of shape (3,)",
+    ),
+    row(
+        "reference samples of the wrong size",
+        lambda e: OCP().reference("r", (np.linspace(0, 1, 5), np.zeros((5, 2))), 1),
+        ValueError,
+        "declared size 1",
+    ),
+    row(
+        "reference samples NaN",
+        lambda e: OCP().reference("r", ([0.0, 1.0], [NAN, 1.0])),
+        ValueError,
+        "sampled reference values",
+    ),
+    row("reference a string", lambda e: OCP().reference("r", "abc"), TypeError, "reference"),
     # -- the DSL: problem functions, time, initial state -----------------------------------
     row("dynamics a string", dsl(lambda o, x, u: o.dynamics("x[1], u")), TypeError, "dynamics"),
     row("cost an MX", dsl(lambda o, x, u: o.running_cost(ca.MX.sym("z"))), TypeError, "MX"),
