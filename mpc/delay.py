@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from nmpc.ocp.problem import OCP, CompiledOCP
-from nmpc.transcription.nlp import check_state
+from nmpc.ocp.validate import finite_vector, integer, nonnegative, real
 
 from .controller import Controller
 from .discrete import model_dynamics, sampled_model
@@ -60,10 +60,9 @@ class DelayCompensation(Controller):
             raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
         if not isinstance(model, (OCP, CompiledOCP)):
             raise TypeError(f"model must be an OCP or a CompiledOCP, got {type(model).__name__}")
-        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
-            raise ValueError(f"delay must be a whole number of control periods >= 0, got {delay!r}")
-        if not (np.isfinite(delay_time) and delay_time >= 0):
-            raise ValueError(f"delay_time must be a finite time >= 0, got {delay_time!r}")
+        delay = integer(delay, "delay", minimum=0)
+        delay_time = nonnegative(delay_time, "delay_time")
+        substeps = integer(substeps, "substeps", minimum=1)
         if computation is not None and computation != "measured":
             if isinstance(computation, str) or not (np.isfinite(computation) and computation >= 0):
                 raise ValueError(
@@ -79,7 +78,7 @@ class DelayCompensation(Controller):
         self.nx, self.nu, self.dt = controller.nx, controller.nu, controller.dt
         self.delay, self.delay_time, self.computation = int(delay), float(delay_time), computation
         self.params = dict(params if params is not None else getattr(controller, "params", {}))
-        self.u0 = prob.u_guess if u0 is None else check_state(u0, self.nu, "u0")
+        self.u0 = prob.u_guess if u0 is None else finite_vector(u0, "u0", self.nu)
         self._F = sampled_model(model_dynamics(prob), substeps)
         self.substeps = int(substeps)
         self.reset()
@@ -131,9 +130,10 @@ class DelayCompensation(Controller):
 
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Predict the state at t + tau over the buffer; solve the inner controller there."""
-        x = check_state(x, self.nx, "measured state")
+        x = finite_vector(x, "measured state", self.nx)
+        t = real(t, "t")
         tau = self.tau()
-        xp = self.predict(x, float(t), tau, params) if tau > 0 else x
+        xp = self.predict(x, t, tau, params) if tau > 0 else x
         start = time.perf_counter()
         if params is None:
             u = self.controller.step(xp, t + tau)

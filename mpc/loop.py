@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nmpc.ocp.validate import array, integer, optional, positive
+
 from ..transcription.interrupt import Interrupted, interruptible, pending
 from ..transcription.interrupt import check as check_interrupt
 from ..transcription.outputs import output_path
@@ -56,8 +58,20 @@ def closed_loop(
     .csv path, checked before the first step) writes the trace when the run ends, normally
     or by an exception.
     """
+    if not isinstance(controller, Controller):
+        raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
+    if not isinstance(plant, Plant):
+        raise TypeError(f"plant must be a Plant, got {type(plant).__name__}")
+    dt = controller.dt if dt is None else positive(dt, "dt")
+    steps = optional(integer, steps, "steps", minimum=1)
+    duration = optional(positive, duration, "duration")
+    if steps is not None and duration is not None:
+        raise ValueError(f"give steps or duration, not both (got {steps} and {duration})")
+    if reference is not None and not callable(reference):
+        raise TypeError(f"reference must be a function of the times, got {reference!r}")
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback must be a function (i, controller), got {callback!r}")
     save_path = None if save is None else output_path(save, "save", TRACE_FORMATS)
-    dt = float(controller.dt if dt is None else dt)
     if controller.shifts_by_interval and abs(dt - controller.dt) > 1e-9 * max(1.0, dt):
         raise ValueError(
             f"the control period {dt} s differs from the controller's interval "
@@ -76,9 +90,9 @@ def closed_loop(
     if steps is None:
         if duration is None:
             raise ValueError("closed_loop needs steps or duration")
-        steps = int(round(duration / dt))
-    if steps < 1:
-        raise ValueError(f"closed_loop needs at least one step, got {steps}")
+        steps = round(duration / dt)
+        if steps < 1:
+            raise ValueError(f"duration {duration} s is shorter than one period of {dt} s")
     run = _Run(controller, plant)
     with interruptible():
         try:
@@ -134,8 +148,7 @@ class _Run:
 
         def record_reference(t: float) -> None:
             if reference is not None:
-                r = np.atleast_2d(np.asarray(reference(np.array([t])), dtype=float))
-                self.refs.append(r[0])
+                self.refs.append(reference_values(reference, np.array([t]), controller.nx)[0])
 
         bar = _progress(steps) if progress else None
         try:
@@ -227,6 +240,20 @@ def _rows(values: list, n: int) -> np.ndarray | None:
     a = np.array(values[:n], dtype=float)
     pad = np.full((n - len(a), *a.shape[1:]), np.nan)
     return np.concatenate([a, pad]) if len(pad) else a
+
+
+def reference_values(reference: Callable, t: np.ndarray, nx: int) -> np.ndarray:
+    """reference(t) as a (len(t), m) array of the first m <= nx states (a 1-D result is
+    taken for one state only when there is one), or a ValueError naming its shape."""
+    ref = array(reference(t), "reference(t)")
+    if ref.ndim == 1 and nx == 1:
+        ref = ref[:, None]
+    if ref.ndim != 2 or ref.shape[0] != t.size or not 1 <= ref.shape[1] <= nx:
+        raise ValueError(
+            f"reference(t) must return shape ({t.size}, m) for {t.size} times and the first "
+            f"m <= {nx} states, got {ref.shape}"
+        )
+    return ref
 
 
 def _progress(total: int):

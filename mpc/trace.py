@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nmpc.ocp.validate import given, integer, real
+
 from ..transcription.outputs import output_path, write_atomic
 
 
@@ -101,12 +103,19 @@ class Trace:
         self, components: slice | list[int] | None = None, start: float = 0.0
     ) -> float:
         """sqrt(mean ||x_i - ref_i||^2) over t_i >= start (see 'window') on the given state
-        components, of the true states where the plant reports them (else the measured)."""
+        components (of the first m that the reference gives), of the true states where the
+        plant reports them (else the measured)."""
         if self.ref is None:
             raise ValueError("this trace has no reference")
-        idx = slice(None) if components is None else components
-        sel = self.window(start)
         x = self.x if self.x_true is None else self.x_true
+        r = self.ref
+        if r.ndim != 2 or r.shape[0] != x.shape[0] or r.shape[1] > x.shape[1]:
+            raise ValueError(
+                f"the reference has shape {r.shape}; it must be ({x.shape[0]}, m), one row per "
+                f"time and a column for each of the first m <= {x.shape[1]} states"
+            )
+        idx = _components(components, r.shape[1])
+        sel = self.window(real(start, "start"))
         return _rmse(x[sel][:, idx] - self.ref[sel][:, idx])
 
     def estimation_rmse(
@@ -116,8 +125,8 @@ class Trace:
         states, on the given state components."""
         if self.x_hat is None or self.x_true is None:
             raise ValueError("this trace has no state estimates")
-        idx = slice(None) if components is None else components
-        sel = self.window(start)
+        idx = _components(components, self.x_true.shape[1])
+        sel = self.window(real(start, "start"))
         nx = self.x_true.shape[1]
         return _rmse(self.x_hat[sel, :nx][:, idx] - self.x_true[sel][:, idx])
 
@@ -308,3 +317,16 @@ def read_csv(path: str | Path) -> dict:
 def _rmse(e: np.ndarray) -> float:
     """sqrt(mean over rows of the squared row norms)."""
     return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
+def _components(components, nx: int) -> slice | list[int]:
+    """All states (None), a slice, or a list of state indices in [0, nx), checked."""
+    if components is None:
+        return slice(None)
+    if isinstance(components, slice):
+        return components
+    if isinstance(components, (str, bytes)) or not hasattr(components, "__iter__"):
+        raise TypeError(
+            f"components must be a slice or a list of state indices, got {given(components)}"
+        )
+    return [integer(i, "components entry", minimum=-nx, maximum=nx - 1) for i in components]

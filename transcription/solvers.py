@@ -11,7 +11,6 @@ is built. 'Solver.prepare(nlp)' builds it on one NLP ('nlpsolver.NLPSolver').
 from __future__ import annotations
 
 import contextlib
-import difflib
 import functools
 import io
 import re
@@ -21,6 +20,17 @@ from typing import TYPE_CHECKING, ClassVar
 
 import casadi as ca
 import numpy as np
+
+from nmpc.ocp.validate import (
+    closest,
+    given,
+    integer,
+    is_bool,
+    is_integer,
+    is_real,
+    optional,
+    positive,
+)
 
 from .base import parse_spec, registered
 
@@ -70,6 +80,52 @@ def get_solver(solver: str | Solver | type[Solver] = "ipopt", **options) -> Solv
             raise ValueError(f"unknown solver {name!r}; choose from {sorted(SOLVERS)}")
         return SOLVERS[name](**{**spec_options, **options})
     raise TypeError(f"solver must be a name, a Solver class or instance, got {solver!r}")
+
+
+def parse_solver_options(items: list[str], solvers: list[str] | None = None) -> dict:
+    """Command-line options ['max_iter=50', 'mu_strategy=adaptive'] -> {'max_iter': 50, ...},
+    each value parsed into the type its option has in the first of 'solvers' (specs, default
+    ipopt) that takes it: int, float, bool (true/false, 1/0) or str as written. A name none
+    of them takes is a ValueError that suggests the closest valid names."""
+    classes = [type(get_solver(s)) for s in (solvers or ["ipopt"])]
+    options = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not eq or not key:
+            raise ValueError(f"--solver-option {item!r} is not KEY=VALUE")
+        kind = next((k for c in classes if (k := c.option_type(key)) is not None), None)
+        if kind is None:
+            names = {n for c in classes for n in {**c.option_types(), **c.native_option_types()}}
+            raise ValueError(
+                f"--solver-option {item!r}: {', '.join(c.name for c in classes)} "
+                f"{'has' if len(classes) == 1 else 'have'} no option {key!r}"
+                f"{closest(key, sorted(names))}"
+            )
+        try:
+            options[key] = option_from_text(key, value, kind)
+        except ValueError as err:
+            raise ValueError(f"--solver-option {item!r}: {err}") from None
+    return options
+
+
+def option_from_text(name: str, value: str, kind: str):
+    """'value' as the option type 'kind' ('int', 'float', 'bool', 'str...'; any other type
+    as a Python literal, else the string itself), or a ValueError naming the option."""
+    base = kind.split(":")[0]
+    try:
+        if base == "int":
+            return int(value)
+        if base == "float":
+            return float(value)
+        if base == "bool":
+            words = {"true": True, "false": False, "1": True, "0": False}
+            return words[value.lower()]
+    except (ValueError, KeyError):
+        raise ValueError(f"solver option {name!r} must be {base}, got {value!r}") from None
+    if base == "str":
+        return value
+    return parse_spec(f"x:{name}={value}")[1][name]
 
 
 class SolveResult:
@@ -128,14 +184,10 @@ _CASADI_TYPES = {
 }
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
 _CHECKS: dict[str, Callable[[object], bool]] = {
-    "bool": lambda v: isinstance(v, (bool, np.bool_)),
-    "int": _is_int,
-    "float": lambda v: _is_int(v) or isinstance(v, (float, np.floating)),
+    "bool": is_bool,
+    "int": is_integer,
+    "float": is_real,
     "str": lambda v: isinstance(v, str),
     "dict": lambda v: isinstance(v, dict),
     "Function": lambda v: isinstance(v, ca.Function),
@@ -180,42 +232,27 @@ def check_option(name: str, value, types: dict[str, str], owner: str) -> None:
     """A ValueError for an unknown 'name' (suggesting the closest valid names), a TypeError
     for a value of the wrong type."""
     if name not in types:
-        close = difflib.get_close_matches(name, list(types), n=3, cutoff=0.6)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         raise ValueError(
-            f"{owner} has no option {name!r}{hint} (list them with Solver.option_types())"
+            f"{owner} has no option {name!r}{closest(name, types)} (list them with "
+            "Solver.option_types())"
         )
     kind = types[name]
     check = _CHECKS.get(kind.split(":")[0])
     if check is not None and not check(value):
-        raise TypeError(f"{owner} option {name!r} must be {kind}, got {value!r}")
+        raise TypeError(f"{owner} option {name!r} must be {kind}, got {given(value)}")
     choices = kind.partition(":")[2]
     if choices and value not in choices.split("|"):
         raise ValueError(
-            f"{owner} option {name!r} must be one of {choices.split('|')}, got {value!r}"
+            f"{owner} option {name!r} must be one of {choices.split('|')}, got "
+            f"{given(value)}{closest(value, choices.split('|'))}"
         )
 
 
-def check_flag(value, name: str) -> bool:
-    """A boolean argument, or a TypeError naming it."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
-
-
 def check_limits(max_iter, max_time) -> None:
-    """max_iter a non-negative integer and max_time a positive number (or None), else a
-    TypeError or ValueError naming the argument."""
-    if max_iter is not None:
-        if not _is_int(max_iter):
-            raise TypeError(f"max_iter must be an integer, got {max_iter!r}")
-        if max_iter < 0:
-            raise ValueError(f"max_iter must be at least 0, got {max_iter}")
-    if max_time is not None:
-        if isinstance(max_time, (bool, np.bool_)) or not isinstance(max_time, (int, float)):
-            raise TypeError(f"max_time must be a number of seconds, got {max_time!r}")
-        if not max_time > 0 or max_time != max_time:
-            raise ValueError(f"max_time must be positive, got {max_time}")
+    """max_iter a non-negative integer and max_time a positive finite number of seconds
+    (each or None), else a TypeError or ValueError naming the argument."""
+    optional(integer, max_iter, "max_iter", minimum=0)
+    optional(positive, max_time, "max_time")
 
 
 # -- the plugin interface --------------------------------------------------------------------
@@ -275,6 +312,15 @@ class Solver(ABC):
         return cls.native_option_types().get(name)
 
     @classmethod
+    def option_type(cls, name: str) -> str | None:
+        """The type of the option 'name' (CasADi's, or the plugin's bare or prefixed), None
+        if the solver has no such option."""
+        kind = cls.casadi_option_types().get(name)
+        if kind is None and cls.native is not None:
+            kind = cls.native_option_type(name.removeprefix(f"{cls.native}."))
+        return kind
+
+    @classmethod
     def option_types(cls) -> dict[str, str]:
         """Every valid option: CasADi's by name and the plugin's own as 'native.name'."""
         types = cls.casadi_option_types()
@@ -318,6 +364,11 @@ class Solver(ABC):
         kind = self.native_option_type(key)
         types = {key: kind} if kind is not None else self.native_option_types()
         check_option(key, value, types, f"{owner} ({self.native})")
+        self.check_native_value(key, value, f"{owner} ({self.native})")
+
+    def check_native_value(self, key: str, value, owner: str) -> None:  # noqa: B027 - optional
+        """Hook for plugins that know the valid values of their own options (default: any
+        value of the right type)."""
 
     # -- what a plugin states ------------------------------------------------------------
     def quiet_options(self, verbose: bool) -> dict:
