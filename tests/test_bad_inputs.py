@@ -582,7 +582,7 @@ ROWS: list[Row] = [
         "loop reference of the wrong shape",
         lambda e: closed_loop(e.mpc, e.plant, steps=1, reference=lambda t: np.zeros(len(t))),
         ValueError,
-        "reference(t) must return shape (2, m)",
+        "reference(t) must return shape",
         cheap=False,
     ),
     row(

@@ -252,14 +252,21 @@ def test_ctrl_c_inside_a_solve_or_an_integration_is_a_keyboard_interrupt(where):
 
 
 def test_ctrl_c_in_an_open_loop_solve_is_a_keyboard_interrupt():
-    """A prepared solve of 1.1 s (measured: 95 limited-memory iterations) gets SIGINT after
-    0.3 s: KeyboardInterrupt, not a Solution with Ipopt's NonIpopt_Exception_Thrown."""
+    """A prepared solve of 0.9 s on a quiet machine (measured: 328 limited-memory iterations,
+    acceptable termination off; slower under load) gets SIGINT after 0.1 s:
+    KeyboardInterrupt, not a Solution with Ipopt's NonIpopt_Exception_Thrown."""
     from nmpc.ocp.library import get_problem
     from nmpc.transcription import prepare
 
-    slow = {"tol": 1e-14, "max_iter": 5000, "hessian_approximation": "limited-memory"}
+    slow = {
+        "tol": 1e-14,
+        "acceptable_tol": 1e-20,
+        "acceptable_iter": 1000,
+        "max_iter": 5000,
+        "hessian_approximation": "limited-memory",
+    }
     prepared = prepare(get_problem("cartpole_swingup"), "multiple_shooting", N=100, options=slow)
-    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     try:
         with pytest.raises(Interrupted):
