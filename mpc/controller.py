@@ -12,6 +12,13 @@ class StepInfo:
     """What the last 'step' did: the solver's status and outcome (see
     transcription.solvers.OUTCOMES), iterations and time, and the predicted plan.
 
+    'mode' is 'nominal' (the problem as stated) or 'recovery' (its soft twin, solved while
+    the measured state violates a hard state constraint); 'capped' says the solve stopped at
+    its iteration or time cap and its iterate was applied (a real-time iteration);
+    'fallback' that the control came from the previous plan (or the control guess), not
+    from this step's solve; 'deadline_missed' that the solve took longer than the control
+    period.
+
     'plan' is (times, states (N+1, nx), controls (N, nu)), or a function returning it that
     is called once, when a plan field is first read; with a solver 'result', the status,
     outcome, iterations and cost are read from it when first asked for. A step computes nothing
@@ -19,6 +26,7 @@ class StepInfo:
     """
 
     __slots__ = ("success", "fallback", "solve_time", "plan", "result", "extra")
+    __slots__ += ("mode", "capped", "deadline_missed")
     __slots__ += ("_status", "_outcome", "_iterations", "_cost")
 
     def __init__(
@@ -33,6 +41,9 @@ class StepInfo:
         plan: tuple | Callable[[], tuple] | None = None,
         extra: dict | None = None,
         result=None,
+        mode: str = "nominal",
+        capped: bool = False,
+        deadline_missed: bool = False,
     ) -> None:
         self.success, self.fallback, self.solve_time, self.cost = (
             success,
@@ -43,11 +54,12 @@ class StepInfo:
         self._status, self._outcome, self._iterations = status, outcome, iterations
         self.plan, self.result = plan, result
         self.extra = {} if extra is None else extra
+        self.mode, self.capped, self.deadline_missed = mode, capped, deadline_missed
 
     def __repr__(self) -> str:
         return (
-            f"StepInfo(success={self.success}, fallback={self.fallback}, "
-            f"status={self.status!r}, iterations={self.iterations})"
+            f"StepInfo(success={self.success}, fallback={self.fallback}, mode={self.mode!r}, "
+            f"capped={self.capped}, status={self.status!r}, iterations={self.iterations})"
         )
 
     @property

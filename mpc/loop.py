@@ -67,7 +67,18 @@ def closed_loop(
     truth = [plant.true_state]
     stats = {
         k: []
-        for k in ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
+        for k in (
+            "solve_time",
+            "step_time",
+            "iterations",
+            "success",
+            "fallback",
+            "status",
+            "cost",
+            "capped",
+            "recovery",
+            "deadline_missed",
+        )
     }
     estimates, est_time = [], []
     acted = None
@@ -96,6 +107,9 @@ def closed_loop(
             ("fallback", info.fallback),
             ("status", info.status),
             ("cost", info.cost),
+            ("capped", info.capped),
+            ("recovery", info.mode == "recovery"),
+            ("deadline_missed", info.deadline_missed),
         ):
             stats[key].append(val)
         if info.plan is not None:
@@ -142,6 +156,10 @@ def closed_loop(
         fallback=np.array(stats["fallback"], dtype=bool),
         status=[str(s) for s in stats["status"]],
         cost=np.array(stats["cost"], dtype=float),
+        capped=np.array(stats["capped"], dtype=bool),
+        recovery=np.array(stats["recovery"], dtype=bool),
+        deadline_missed=np.array(stats["deadline_missed"], dtype=bool),
+        period=dt,
         margins=np.array(margins)
         if margins and all(m.size == margins[0].size for m in margins)
         else None,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from functools import partial
 
 import casadi as ca
@@ -27,10 +28,14 @@ from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.guess import initial_guess
 from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
 from nmpc.transcription.solve import configure
-from nmpc.transcription.solvers import check_flag
+from nmpc.transcription.solvers import check_flag, check_limits
 
 from .controller import Controller, StepInfo
 from .lqr import discrete_lqr, linearize
+from .recovery import VIOLATION_TOL, StateCheck, has_state_constraints, slot_map, soften
+
+#: the share of the control period the default deadline leaves outside the solve
+DEADLINE_MARGIN = 0.1
 
 
 class MPC(Controller):
@@ -43,11 +48,38 @@ class MPC(Controller):
     (x - x_ref)' P (x - x_ref) with P from the discrete algebraic Riccati equation of the
     sampled linearisation at 'target = (x_ref, u_ref)', the cost-to-go of the
     unconstrained problem there (a control Lyapunov function); 'terminal_set=alpha' adds
-    the terminal constraint (x_N - x_ref)' P (x_N - x_ref) <= alpha. 'max_iter' and
-    'max_time' (seconds of wall time) cap each solve. When a solve fails, the controller
-    applies the next control of the last accepted plan ('fallback') and flags the step;
-    without any plan yet it applies the returned iterate's first control if finite, else
-    the control guess.
+    the terminal constraint (x_N - x_ref)' P (x_N - x_ref) <= alpha.
+
+    The deadline: each step must be done within the control period dt (the interval). By
+    default ('max_time='period'') each solve is capped at (1 - DEADLINE_MARGIN) dt = 0.9 dt of
+    wall time, the 10 % margin left for the rest of the step, where the solver has a
+    wall-time limit (Ipopt; the others only count misses); 'max_time' in seconds sets another
+    cap and 'max_time=None' none. 'max_iter' caps the iterations. A solve longer than dt is
+    flagged 'deadline_missed' in the step information, with or without a cap.
+
+    What a step applies, by what its solve returned:
+
+    - converged: the new plan's first control;
+    - capped (max_iter or max_time) at a finite iterate: that iterate becomes the plan and
+      the next step's warm start (a real-time iteration), its first control is applied and
+      the step flagged 'capped';
+    - failed otherwise: the iterate w replaces the plan when it is finite and no worse than
+      the last plan shifted by one interval (S w_plan, its initial state set to the measured
+      one) by the constraint violation at the current state,
+      V(w) = max(0, lbg - g(w, p), g(w, p) - ubg, lbw - w, w - ubw) over every constraint
+      and bound of the NLP in its scaled units, p holding the measured state;
+      else the old plan's control over the coming period is applied ('fallback') and its
+      shifted warm start kept. Without any plan the iterate's first control is applied if
+      finite, else the control guess.
+
+    Recovery ('recovery=True', the default): while the measured state violates a hard state
+    constraint (a state bound, or a hard path constraint on the state alone) by more than
+    recovery.VIOLATION_TOL, each step solves the soft twin of the OCP instead
+    (recovery.soften: those constraints, and the hard path constraints that involve the
+    state, with slacks and the exact L1 penalty 'recovery_weight' per unit), flagged
+    mode='recovery'; as soon as the state satisfies them it returns to the OCP, warm-started
+    from the twin's plan. The twin is built at its first use (its build time is in that
+    step's info.extra['build_time']), or at once with 'recovery='eager''.
     """
 
     shifts_by_interval = True
@@ -68,7 +100,9 @@ class MPC(Controller):
         target: tuple | None = None,
         terminal_set: float | None = None,
         max_iter: int | None = None,
-        max_time: float | None = None,
+        max_time: float | str | None = "period",
+        recovery: bool | str = True,
+        recovery_weight: float = 1e4,
         verbose: bool = False,
         **method_options,
     ) -> None:
@@ -85,7 +119,13 @@ class MPC(Controller):
             )
         self.method, spec = configure(method, N, solver, options, method_options)
         self.method = self.method.for_mpc()
-        limits = spec.limit_options(max_iter, max_time)
+        if isinstance(max_time, str) and max_time != "period":
+            raise ValueError(f"max_time must be seconds, 'period' or None, got {max_time!r}")
+        check_limits(max_iter, None if max_time == "period" else max_time)
+        if recovery not in (True, False, "eager"):
+            raise ValueError(f"recovery must be True, False or 'eager', got {recovery!r}")
+        if not (isinstance(recovery_weight, (int, float)) and 0 < recovery_weight < math.inf):
+            raise ValueError(f"recovery_weight must be positive and finite, got {recovery_weight}")
         compiled = check_flag(compiled, "compiled")
         if dt is not None:
             if not dt > 0:
@@ -97,6 +137,12 @@ class MPC(Controller):
         if terminal_cost is not None or terminal_set is not None:
             prob, self.P = self._terminal_ingredients(prob, terminal_cost, target, terminal_set)
         self.prob = prob
+        self.T = float(prob.time.guess if prob.free_final_time else prob.time)
+        self.dt = float(self.method.grid[1] - self.method.grid[0]) * self.T
+        if max_time == "period":
+            max_time = (1.0 - DEADLINE_MARGIN) * self.dt if spec.wall_time_limit else None
+        self.max_iter, self.max_time = max_iter, max_time
+        limits = spec.limit_options(max_iter, max_time)
         self.nlp = self.method.transcribe(prob)
         self.warm_start = warm_start
         variants = {"cold": limits}
@@ -108,10 +154,22 @@ class MPC(Controller):
             variants["warm"] = {**warm, **limits}
         self.solver = spec.prepare(self.nlp, compiled=compiled, verbose=verbose, variants=variants)
         self.nx, self.nu = prob.nx, prob.nu
-        grid = self.method.grid
-        self.T = float(prob.time.guess if prob.free_final_time else prob.time)
-        self.dt = float(grid[1] - grid[0]) * self.T
         self._prepare_step(self.nlp)
+        self._twin_args = dict(
+            solver=spec,
+            compiled=compiled,
+            params=params,
+            warm_start=warm_start,
+            max_iter=max_iter,
+            max_time=max_time,
+            recovery=False,
+            verbose=verbose,
+        )
+        self._recovery_weight = float(recovery_weight)
+        self._twin: MPC | None = None
+        self._check = StateCheck(prob) if recovery and has_state_constraints(prob) else None
+        if self._check is not None and recovery == "eager":
+            self._build_twin()
         self.reset()
 
     # -- set-up --------------------------------------------------------------------------
@@ -166,9 +224,13 @@ class MPC(Controller):
         self._signals = self.prob.signals
 
     def reset(self) -> None:
-        self._accepted = None  # the last successful SolveResult
-        self._warm: tuple | None = None  # its warm start shifted on by failed steps
+        self._accepted = None  # the SolveResult of the current plan
+        self._warm: tuple | None = None  # its warm start shifted on by fallback steps
         self._since_plan = 0
+        self._carry: np.ndarray | None = None  # a primal point to start the next solve from
+        self._recovering = False
+        if self._twin is not None:
+            self._twin.reset()
         self.last = StepInfo()
 
     # -- the step ------------------------------------------------------------------------
@@ -198,8 +260,16 @@ class MPC(Controller):
         """Solve from the measured state 'x' at time 't'; return the first control."""
         x = self._measured(x)
         p = self.parameters(x, float(t), params)
+        if self._check is not None:
+            if self._check(x, p[self._slices["p"]], float(t)) > VIOLATION_TOL:
+                return self._recovery_step(x, float(t), params)
+            if self._recovering:
+                self._leave_recovery()
         b = self._b
-        if self._accepted is not None and self.warm_start:
+        if self._carry is not None:
+            self._start_from(self._carry)
+            variant = "cold"
+        elif self._accepted is not None and self.warm_start:
             self._shift.run()  # the last solution shifted, x0 written: in the solver's buffers
             variant = "warm"
         else:
@@ -210,11 +280,15 @@ class MPC(Controller):
             variant = "cold"
         res = self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant)
         info = StepInfo(res.success, False, "", "", 0, res.solve_time, math.nan, None, None, res)
+        info.deadline_missed = res.solve_time > self.dt
         if res.success:
             # the solution stays in the solver's buffers; res copies it before the next solve
-            self._accepted, self._warm, self._since_plan = res, None, 0
-            self._first_control.run()
-            u = self._u0.copy()
+            u = self._adopt(res)
+        elif res.outcome in ("max_iter", "max_time") and np.all(np.isfinite(res.w)):
+            info.capped = True
+            u = self._adopt(res)
+        elif self._no_worse(res, x, p):
+            u = self._adopt(res)
         else:
             info.fallback = True
             u = self._fallback(res, p)
@@ -222,6 +296,50 @@ class MPC(Controller):
             info.plan = partial(self._plan_of, self._accepted)
         self.last = info
         return u
+
+    def _adopt(self, res) -> np.ndarray:
+        """Make 'res' (in the solver's output buffers) the plan and the next warm start;
+        its first control."""
+        self._accepted, self._warm, self._since_plan = res, None, 0
+        self._first_control.run()
+        return self._u0.copy()
+
+    def _start_from(self, w: np.ndarray) -> None:
+        """The next solve's start: the primal point 'w' (of the last step) shifted by one
+        interval, the initial state measured, zero multipliers."""
+        b = self._b
+        b["x"][:], b["lam_x"][:], b["lam_g"][:] = w, 0.0, 0.0
+        self._shift.run()
+        b["lam_x0"][:] = b["lam_g0"][:] = 0.0
+        self._carry = None
+
+    def violation(self, w: np.ndarray, p: np.ndarray) -> float:
+        """V(w) = max(0, lbg - g(w, p), g(w, p) - ubg, lbw - w, w - ubw): the largest
+        violation of the NLP's constraints and bounds at the scaled primal point 'w' for
+        the parameters 'p' (the measured state among them)."""
+        if not hasattr(self, "_g"):
+            self._g = ca.Function("constraints", [self.nlp.w, self.nlp.p], [self.nlp.g])
+        nlp = self.nlp
+        g = np.array(self._g(w, p)).ravel()
+        parts = (nlp.lbg - g, g - nlp.ubg, nlp.lbw - w, w - nlp.ubw)
+        return float(max(0.0, *(np.max(v, initial=0.0) for v in parts)))
+
+    def _shifted_plan(self, x: np.ndarray) -> np.ndarray:
+        """The current plan's primal point shifted by one interval, x_0 the measured state."""
+        w = self._warm[0] if self._warm is not None else self._accepted.w
+        out = self.nlp.shift_w @ w
+        if self._x0_slot is not None:
+            out[self._x0_slot] = x * self._x0_scale
+        return out
+
+    def _no_worse(self, res, x: np.ndarray, p: np.ndarray) -> bool:
+        """Whether a failed solve's iterate is finite and violates the constraints at the
+        current state no more than the shifted plan does (or there is no plan)."""
+        if not np.all(np.isfinite(res.w)):
+            return False
+        if self._accepted is None:
+            return True
+        return self.violation(res.w, p) <= self.violation(self._shifted_plan(x), p)
 
     def _plan_of(self, res) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The plan of an accepted solve: times, states (N+1, nx), controls (N, nu)."""
@@ -246,11 +364,55 @@ class MPC(Controller):
             t_plan = np.array(self.nlp.trajectory(acc.w, acc.p)[0]).ravel()
             tau = min((self._since_plan + 0.5) * self.dt / (t_plan[-1] - t_plan[0]), 1.0)
             return self._clip(np.array(self.nlp.control(acc.w, acc.p, tau)).ravel())
-        if np.all(np.isfinite(res.w)):
-            u = np.array(self.nlp.control(res.w, p, 0.0)).ravel()
-            if np.all(np.isfinite(u)):
-                return self._clip(u)
         return self._clip(self.prob.u_guess)
+
+    # -- recovery ------------------------------------------------------------------------
+    def _build_twin(self) -> MPC:
+        """The soft twin of the OCP (recovery.soften) on the same transcription and solver,
+        and the map between the variables the two share."""
+        start = time.perf_counter()
+        soft = soften(self.prob, self._recovery_weight)
+        self._twin = MPC(soft, self.method, **self._twin_args)
+        self._to_twin = slot_map(self.nlp, self._twin.nlp)
+        self._twin_build_time = time.perf_counter() - start
+        return self._twin
+
+    def _plan_w(self) -> np.ndarray | None:
+        """The current plan's primal point (shifted on by fallback steps), if any."""
+        if self._accepted is None:
+            return None
+        return self._warm[0] if self._warm is not None else self._accepted.w
+
+    def _recovery_step(self, x: np.ndarray, t: float, params: dict | None) -> np.ndarray:
+        """A step on the soft twin; the first one starts from the OCP's plan."""
+        built = self._twin is None
+        twin = self._build_twin() if built else self._twin
+        if not self._recovering:
+            self._recovering = True
+            twin.reset()
+            w = self._plan_w()
+            if w is not None:
+                ia, ib = self._to_twin
+                carry = np.zeros(twin.nlp.nw)
+                carry[ib] = w[ia]
+                twin._carry = carry
+        u = twin.step(x, t, params)
+        self.last = info = twin.last
+        info.mode = "recovery"
+        if built:
+            info.extra["build_time"] = self._twin_build_time
+        return u
+
+    def _leave_recovery(self) -> None:
+        """Back to the OCP: its next solve starts from the twin's plan."""
+        self._recovering = False
+        w = self._twin._plan_w()
+        self._accepted, self._warm = None, None
+        if w is not None:
+            ia, ib = self._to_twin
+            carry = np.zeros(self.nlp.nw)
+            carry[ia] = w[ib]
+            self._carry = carry
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u, self.prob.u_lb), self.prob.u_ub)
@@ -269,7 +431,10 @@ class MPC(Controller):
 
     @property
     def plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The last accepted plan (times, states (N+1, nx), controls (N, nu))."""
+        """The current plan (times, states (N+1, nx), controls (N, nu)), the soft twin's
+        while recovering."""
+        if self._recovering:
+            return self._twin.plan
         return None if self._accepted is None else self._plan_of(self._accepted)
 
 

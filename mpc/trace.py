@@ -28,12 +28,21 @@ class Summary(dict):
                 ("iterations", f"median {self['iterations_median']:.3g}"),
                 (
                     "failures",
-                    f"{self['failed_steps']} failed, {self['fallback_steps']} fallback steps",
+                    f"{self['failed_steps']} failed, {self['fallback_steps']} fallback, "
+                    f"{self['capped_steps']} capped, {self['recovery_steps']} recovery steps",
                 ),
+                ("deadline", deadline_text(self)),
                 ("violation", f"max {self['max_violation']:.3g}"),
             ]
             + ([("failure", str(self["failure"]))] if self.get("failure") else [])
         )
+
+
+def deadline_text(s: dict) -> str:
+    """'N of K steps missed the period (P ms)' from a summary."""
+    period = s.get("period")
+    of = "" if period is None else f" of {1e3 * period:.3g} ms"
+    return f"{s['deadline_misses']} steps missed the control period{of}"
 
 
 def _aligned(rows: list[tuple[str, str]]) -> str:
@@ -50,7 +59,10 @@ class Trace:
     ``plans``: the predicted state trajectories (K, N+1, nx) and ``plan_t`` their times;
     per step: ``solve_time`` (solver wall time), ``step_time`` (the whole ``step`` call),
     ``iterations``, ``success``, ``fallback`` (the controller applied a fallback),
-    ``status``, ``cost`` (the NLP objective); ``margins`` (K+1, nh): the constraint
+    ``status``, ``cost`` (the NLP objective), ``capped`` (the solve hit its iteration or
+    time cap and its iterate was applied), ``recovery`` (the soft twin was solved, see
+    MPC), ``deadline_missed`` (the solve took longer than ``period``, the control period
+    in s); ``margins`` (K+1, nh): the constraint
     margins ub - h and h - lb stacked, negative where violated. 'x_true': the plant's
     noise-free states (K+1, nx); with an estimator, 'x_hat' and 'x_std': the estimates
     z = [x; d] and their standard deviations (K+1, nz), 'estimate_time' per update (K+1);
@@ -70,6 +82,10 @@ class Trace:
     fallback: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     status: list[str] = field(default_factory=list)
     cost: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    capped: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    recovery: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    deadline_missed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    period: float | None = None
     margins: np.ndarray | None = None
     state_names: list[str] = field(default_factory=list)
     control_names: list[str] = field(default_factory=list)
@@ -125,7 +141,9 @@ class Trace:
         return float(max(0.0, -np.min(self.margins)))
 
     def summary(self) -> Summary:
-        """Headline numbers: solve time median/p95/max, iterations, failures, violation.
+        """Headline numbers: solve time median/p95/max, iterations, failures (failed: not
+        converged and not capped; fallback, capped and recovery steps), deadline misses,
+        violation.
 
         A dict of numbers in SI units (seconds); printed, aligned lines with units.
         """
@@ -137,11 +155,20 @@ class Trace:
             solve_time_max=float(np.max(st)) if st.size else float("nan"),
             overhead_median=float(np.median(self.overhead)) if st.size else float("nan"),
             iterations_median=float(np.median(self.iterations)) if st.size else float("nan"),
-            failed_steps=int(np.sum(~self.success)),
+            failed_steps=int(np.sum(~self.success & ~self._flags("capped"))),
             fallback_steps=int(np.sum(self.fallback)),
+            capped_steps=int(np.sum(self._flags("capped"))),
+            recovery_steps=int(np.sum(self._flags("recovery"))),
+            deadline_misses=int(np.sum(self._flags("deadline_missed"))),
+            period=self.period,
             max_violation=self.max_violation(),
             failure=self.failure,
         )
+
+    def _flags(self, name: str) -> np.ndarray:
+        """A per-step flag array, all False where the trace does not record it."""
+        v = np.asarray(getattr(self, name), dtype=bool)
+        return v if v.size == self.steps else np.zeros(self.steps, dtype=bool)
 
     def __repr__(self) -> str:
         nx, nu = np.shape(self.x)[-1], np.shape(self.u)[-1]
@@ -195,6 +222,8 @@ class Trace:
             kw = {k: data[k] for k in data.files}
         kw["status"] = [str(s) for s in kw["status"]]
         kw["failure"] = str(kw.get("failure", ""))
+        if "period" in kw:
+            kw["period"] = float(kw["period"])
         for k in ("state_names", "control_names"):
             kw[k] = [str(s) for s in kw.get(k, [])]
         return cls(**kw)

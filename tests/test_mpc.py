@@ -78,7 +78,9 @@ CARTPOLE = [
 @pytest.mark.parametrize("backend", CARTPOLE, ids=lambda b: b[0])
 def test_cartpole_swing_up_closed_loop(backend):
     ocp = get_problem("cartpole_mpc", u_max=20.0, track=1.0)
-    ctrl = MPC(ocp, backend[0], N=40, dt=0.05, **backend[1])
+    # max_time=None: a reference test of the converged closed loop (under the default
+    # deadline, single shooting's solves of about 45 ms are capped when the machine is busy)
+    ctrl = MPC(ocp, backend[0], N=40, dt=0.05, max_time=None, **backend[1])
     plant = ModelPlant(ocp)  # CVODES at 1e-10, not the controller's RK4
     plant.reset(np.zeros(4))
     trace = closed_loop(ctrl, plant, steps=110)
@@ -117,7 +119,9 @@ def problems_closed_loop(name: str, steps: int):
     ocp = get_problem(name)
     m = ocp.meta
     ref = m.get("xr", lambda t: np.tile(m["xref"], (len(t), 1)))
-    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
+    # max_time=None: the reference has no wall-time cap (a cap hit on a busy machine would
+    # change the iterates)
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, max_time=None)
     plant = ModelPlant(ocp, integrator="rk4", substeps=10)
     plant.reset(np.zeros(ref(np.zeros(1)).shape[1]))
     tr = closed_loop(ctrl, plant, steps=steps, reference=ref)
@@ -170,9 +174,9 @@ def test_reference_window_is_sampled_on_the_backend_grid():
     assert np.linalg.norm(ctrl.plan[1][-1, :2] - xr(t + 0.5)[:2]) < 0.7 * np.hypot(0.05, 0.05)
 
 
-def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch):
-    ocp = get_problem("car_circle")
-    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05)
+def flaky_solver(monkeypatch, ctrl, corrupt: bool) -> None:
+    """Make every third solve of 'ctrl' report failure; 'corrupt' also makes its iterate NaN
+    (a solve that returned nothing usable)."""
     real = ctrl.solver.solve
     calls = {"n": 0}
 
@@ -181,9 +185,18 @@ def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch
         res = real(*a, **k)
         if calls["n"] % 3 == 0:
             res.success, res.status = False, "Forced_Failure"
+            res.outcome = "error"
+            if corrupt:
+                res.w = np.full(ctrl.nlp.nw, np.nan)
         return res
 
     monkeypatch.setattr(ctrl.solver, "solve", flaky)
+
+
+def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch):
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, max_time=None)
+    flaky_solver(monkeypatch, ctrl, corrupt=True)
     plant = ModelPlant(ocp)
     plant.reset(np.zeros(4))
     plans = []
@@ -196,6 +209,31 @@ def test_forced_failures_apply_the_shifted_plan_and_the_loop_runs_on(monkeypatch
         )
     # on the circle despite every third solve failing: measured 0.039 off after 30 steps
     assert np.linalg.norm(tr.x[-1, :2]) == pytest.approx(2.0, abs=0.1)
+
+
+def test_a_failed_solve_no_worse_than_the_shifted_plan_replaces_it(monkeypatch):
+    """The forced failures return the converged iterate: its constraint violation (1e-9 or
+    so) is below the shifted plan's (whose first interval misses the measured state), so it
+    replaces the plan and its first control is applied: the loop is the unforced one."""
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, max_time=None)
+    flaky_solver(monkeypatch, ctrl, corrupt=False)
+    ref = MPC(ocp, "multiple_shooting", N=20, dt=0.05, max_time=None)
+    trs = []
+    for c in (ctrl, ref):
+        plant = ModelPlant(ocp)
+        plant.reset(np.zeros(4))
+        trs.append(closed_loop(c, plant, steps=30))
+    tr, base = trs
+    assert (~tr.success).sum() == 10 and not tr.fallback.any()
+    # the same controls as the unforced loop: measured 0 (the same iterates)
+    np.testing.assert_allclose(tr.u, base.u, rtol=0, atol=1e-12)
+    res = ctrl.last.result  # the 30th solve, a forced failure: its iterate at its state
+    assert not res.success and ctrl.violation(res.w, res.p) < 1e-6  # measured 8e-14
+    # its plan shifted to the next measured state, as the next step would compare it
+    shifted = ctrl._shifted_plan(tr.x[-1])
+    # the held last interval misses the dynamics by v dt: measured 0.071
+    assert ctrl.violation(shifted, ctrl.parameters(tr.x[-1], tr.t[-1])) > 0.05
 
 
 def test_iteration_cap_counts_as_failure_and_the_loop_runs_on():
@@ -226,7 +264,7 @@ def soft_bound_ocp(soft: bool) -> OCP:
 
 def test_soft_constraints_recover_from_a_violating_state():
     x0 = np.array([0.0, 1.6])  # the speed limit is 1: violated at the start
-    hard = MPC(soft_bound_ocp(False), "multiple_shooting", N=20)
+    hard = MPC(soft_bound_ocp(False), "multiple_shooting", N=20, recovery=False)
     hard.step(x0)
     assert not hard.last.success  # infeasible: x1 cannot be within the limit in 0.1 s
     ctrl = MPC(soft_bound_ocp(True), "multiple_shooting", N=20)
@@ -330,12 +368,12 @@ def test_bad_input_to_the_controller():
         ILQR(get_problem("cartpole_mpc"))
 
 
-def test_wall_time_cap_falls_back_without_stopping_the_loop():
+def test_wall_time_cap_applies_the_iterate_without_stopping_the_loop():
     ocp = get_problem("cartpole_mpc")
     ctrl = MPC(ocp, "single_shooting", N=40, dt=0.05, max_time=1e-3)
     plant = ModelPlant(ocp)
     plant.reset(np.zeros(4))
     tr = closed_loop(ctrl, plant, steps=5)
-    assert tr.steps == 5 and tr.fallback.all()
+    assert tr.steps == 5 and tr.capped.all() and not tr.fallback.any()
     assert set(tr.status) == {"Maximum_WallTime_Exceeded"}
     assert np.all(np.isfinite(tr.u)) and np.all(np.abs(tr.u) <= 20)

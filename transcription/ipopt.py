@@ -68,6 +68,7 @@ class Ipopt(Solver):
 
     plugin = "ipopt"
     native = "ipopt"
+    wall_time_limit = True
 
     @classmethod
     def native_option_types(cls) -> dict[str, str]:

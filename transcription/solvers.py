@@ -235,6 +235,8 @@ class Solver(ABC):
     native: ClassVar[str | None] = None
     #: CasADi options the one-variable probe instance needs to be built
     probe: ClassVar[dict] = {}
+    #: whether 'limit_options' takes a wall-time limit (max_time)
+    wall_time_limit: ClassVar[bool] = False
 
     def __init__(self, **options) -> None:
         self.options = dict(options)
