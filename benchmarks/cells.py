@@ -287,16 +287,25 @@ def _tracking_metrics(name: str, ocp, t, x, u, ref, position: list[int]) -> dict
 
 
 def _step_metrics(
-    success, fallback, iterations, solve_time, step_time, period: float, margins: np.ndarray | None
+    success,
+    fallback,
+    iterations,
+    solve_time,
+    step_time,
+    period: float,
+    margins: np.ndarray | None,
+    capped=None,
 ) -> tuple[dict, dict]:
-    """Per-step solver statistics (deterministic) and per-step timings."""
+    """Per-step solver statistics (deterministic unless a time cap is hit) and per-step
+    timings; 'capped' flags the steps whose solve stopped at its cap (none by default)."""
+    capped = np.zeros(len(step_time), bool) if capped is None else np.asarray(capped, bool)
     it = np.asarray(iterations, float)
     solve, step = np.asarray(solve_time, float), np.asarray(step_time, float)
     viol = 0.0 if margins is None or margins.size == 0 else float(max(0.0, -margins.min()))
     nviol = 0 if margins is None or margins.size == 0 else int(np.sum(margins.min(axis=1) < -1e-6))
     metrics = {
         "steps": len(step),
-        "failed_steps": int(np.sum(~np.asarray(success, bool))),
+        "failed_steps": int(np.sum(~np.asarray(success, bool) & ~capped)),
         "fallback_steps": int(np.sum(np.asarray(fallback, bool))),
         "max_violation": viol,
         "violation_steps": nviol,
@@ -316,6 +325,8 @@ def _step_metrics(
         "overhead_p95": float(np.percentile(over, 95)),
         "period": period,
         "deadline_misses": int(np.sum(step > period)),
+        "solve_misses": int(np.sum(solve > period)),
+        "capped_steps": int(np.sum(capped)),
     }
     return metrics, timing
 
@@ -330,6 +341,7 @@ def _trace_metrics(trace, period: float) -> tuple[dict, dict]:
         trace.step_time,
         period,
         margins,
+        trace.capped if trace.capped.size == trace.steps else None,
     )
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from nmpc.mpc.estimation import block_slices
+from nmpc.mpc.trace import deadline_text
 from nmpc.transcription.base import parse_options
 
 if TYPE_CHECKING:
@@ -136,7 +137,12 @@ def print_summary(res: Run, method: str, mismatch: Mismatch) -> None:
             f"{s['solve_time_p95'] * 1e3:.1f} ms, max {s['solve_time_max'] * 1e3:.1f}"
             f" ms; iterations median {s['iterations_median']:.0f}",
         ),
-        ("failures", f"{s['failed_steps']} failed steps, {s['fallback_steps']} fallback steps"),
+        (
+            "failures",
+            f"{s['failed_steps']} failed steps, {s['fallback_steps']} fallback steps, "
+            f"{s['capped_steps']} capped, {s['recovery_steps']} recovery steps",
+        ),
+        ("deadline", deadline_text(s)),
         (
             "model error",
             f"nominal model vs MuJoCo over {pe['horizon']:.2g} s of the applied "
