@@ -120,7 +120,9 @@ class MPC(Controller):
         self.method, spec = configure(method, N, solver, options, method_options)
         self.method = self.method.for_mpc()
         if isinstance(max_time, str) and max_time != "period":
-            raise ValueError(f"max_time must be seconds, 'period' or None, got {max_time!r}")
+            raise TypeError(
+                f"max_time must be a number of seconds, 'period' or None, got {max_time!r}"
+            )
         check_limits(max_iter, None if max_time == "period" else max_time)
         if recovery not in (True, False, "eager"):
             raise ValueError(f"recovery must be True, False or 'eager', got {recovery!r}")

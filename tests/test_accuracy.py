@@ -143,8 +143,16 @@ def test_mpc_defaults_to_held_controls_and_takes_controls_at_the_points():
     ocp = get_problem("cartpole_mpc")
     held = MPC(ocp, "collocation", N=20, dt=0.05)
     assert held.method.controls == "interval"
+    # max_time=None: the iteration counts below are of converged solves (the default
+    # deadline caps the cold first solve on a busy machine)
     ctrl = MPC(
-        ocp, "collocation", N=20, dt=0.05, controls="points", path_at_collocation_points=True
+        ocp,
+        "collocation",
+        N=20,
+        dt=0.05,
+        controls="points",
+        path_at_collocation_points=True,
+        max_time=None,
     )
     nlp = ctrl.nlp
     # the warm-start shift moves every control at a collocation point by one interval

@@ -63,7 +63,9 @@ def test_an_mpc_runs_on_a_refined_non_uniform_grid():
     grid = sol.nlp.method.grid
     # measured: 20 -> 26 intervals, the first 12 halved (the swing), max error 6.9e-5
     assert 20 < grid.size - 1 <= 40 and not np.allclose(np.diff(grid), np.diff(grid)[0])
-    ctrl = MPC(ocp, "multiple_shooting", grid=grid)
+    # max_time=None: converged solves (the default deadline, 0.9 of the first interval,
+    # caps the cold first solve on a busy machine)
+    ctrl = MPC(ocp, "multiple_shooting", grid=grid, max_time=None)
     assert ctrl.dt == pytest.approx(grid[1] * ocp.meta["N"] * ocp.meta["dt"])
     plant = ModelPlant(ocp)
     plant.reset(np.zeros(4))

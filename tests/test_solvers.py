@@ -65,7 +65,9 @@ def test_every_solver_gives_the_first_controls_of_the_p2_closed_loop():
     ocp = get_problem("quadrotor_hover")
     controls = {}
     for solver in ("ipopt", "fatrop", "sqp", "sqp:qpsol=hpipm", "sqp:qpsol=osqp"):
-        ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver=solver)
+        # max_time=None: Ipopt is the reference here, and the default deadline (which only
+        # Ipopt has) would cap its cold first solve on a busy machine
+        ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver=solver, max_time=None)
         plant = ModelPlant(ocp, integrator="rk4", substeps=10)
         plant.reset(ocp.meta["x0"])
         tr = closed_loop(ctrl, plant, steps=10)
