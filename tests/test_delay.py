@@ -64,9 +64,13 @@ class DelayedPlant(Plant):
         return self.state
 
 
+# max_time=None: the MPCs are compared with cold-started solves to 4e-7, which a capped solve
+# on a busy machine would not meet
 CONTROLLERS = {
-    "mpc-multiple-shooting": lambda ocp: MPC(ocp, "multiple_shooting:substeps=2", N=20, dt=DT),
-    "mpc-collocation": lambda ocp: MPC(ocp, "collocation", N=20, dt=DT),
+    "mpc-multiple-shooting": lambda ocp: MPC(
+        ocp, "multiple_shooting:substeps=2", N=20, dt=DT, max_time=None
+    ),
+    "mpc-collocation": lambda ocp: MPC(ocp, "collocation", N=20, dt=DT, max_time=None),
     "lqr": lambda ocp: LQR.from_ocp(ocp, (np.zeros(2), np.zeros(1)), DT),
     "ilqr": lambda ocp: ILQR(ocp, N=20, dt=DT, substeps=2, tol=1e-12),
 }
@@ -174,7 +178,8 @@ def test_drone_figure8_behind_one_and_two_periods(delay, figure8_no_delay):
         f"{base * 1e3:.2f} mm without delay, over t >= {res.window} s"
     )
     assert res.rmse() <= 2 * base
-    assert res.trace.success.all() and not res.trace.failure
+    # no failed step: each solve converged or (under the default deadline) was capped
+    assert res.trace.summary()["failed_steps"] == 0 and not res.trace.failure
 
 
 def test_drone_hovers_within_2_cm_behind_one_period():
@@ -184,4 +189,4 @@ def test_drone_hovers_within_2_cm_behind_one_period():
     err = np.linalg.norm(tr.x_true[held, :3] - tr.ref[held, :3], axis=1)
     print(f"\nhover behind one period: max error {err.max() * 1e3:.2f} mm over t >= {res.window} s")
     assert err.max() < 0.02
-    assert tr.success.all() and not tr.failure
+    assert tr.summary()["failed_steps"] == 0 and not tr.failure  # converged or capped

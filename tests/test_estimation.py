@@ -273,7 +273,8 @@ def test_drone_figure8_on_position_and_attitude_through_wind_payload_noise_and_d
         f"{res.estimation_rmse() * 1e3:.2f} mm, velocity {res.estimation_rmse([3, 4, 5]):.3f} "
         f"m/s over t >= {res.window} s; thrust gain k = {k:.3f} (1 / 1.2 = 0.833)"
     )
-    assert not res.trace.failure and res.trace.success.all()
+    # no failed step: each solve converged or (under the default deadline) was capped
+    assert not res.trace.failure and res.trace.summary()["failed_steps"] == 0
     assert res.rmse() < 0.03  # measured 8.7 mm with either estimator
     assert k == pytest.approx(1 / 1.2, abs=0.01)  # the payload is learned as the thrust gain
 
@@ -288,5 +289,5 @@ def test_car_circle_through_noise_delay_and_slippery_floor():
         f"{res.rmse() * 1e3:.2f} mm, estimation RMSE {res.estimation_rmse() * 1e3:.2f} mm over "
         f"t >= {res.window} s"
     )
-    assert not res.trace.failure and res.trace.success.all()
+    assert not res.trace.failure and res.trace.summary()["failed_steps"] == 0
     assert res.rmse() < 0.05  # measured 9.7 mm

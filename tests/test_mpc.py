@@ -102,7 +102,8 @@ def test_warm_start_halves_the_median_iterations():
     ocp = get_problem("car_circle")
     medians = {}
     for warm in (False, True):
-        ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, warm_start=warm)
+        # max_time=None: iteration counts of converged solves, whatever the machine's load
+        ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, warm_start=warm, max_time=None)
         plant = ModelPlant(ocp, integrator="rk4", substeps=10)
         plant.reset(np.zeros(4))
         trace = closed_loop(ctrl, plant, steps=100)
@@ -267,7 +268,7 @@ def test_soft_constraints_recover_from_a_violating_state():
     hard = MPC(soft_bound_ocp(False), "multiple_shooting", N=20, recovery=False)
     hard.step(x0)
     assert not hard.last.success  # infeasible: x1 cannot be within the limit in 0.1 s
-    ctrl = MPC(soft_bound_ocp(True), "multiple_shooting", N=20)
+    ctrl = MPC(soft_bound_ocp(True), "multiple_shooting", N=20, max_time=None)
     plant = ModelPlant(soft_bound_ocp(True))
     plant.reset(x0)
     tr = closed_loop(ctrl, plant, steps=40)
