@@ -16,7 +16,11 @@ must meet (None: the scenario's dt); 'solver' a solver spec ('ipopt', 'fatrop',
 'sqp:qpsol=hpipm'); 'compiled' whether the NLP functions are compiled to C.
 
 A result is '{"id", "spec", "ok", "error", "metrics", "timing"}': everything that depends on
-the clock is in 'timing', so two runs agree on everything else.
+the clock is in 'timing', so two runs agree on everything else. For that the closed-loop
+cells solve without MPC's default wall-time cap (max_time=None, as the baseline does); their
+timing counts the steps whose solve ('solve_misses') or whole step ('deadline_misses') took
+longer than the period, and 'capped_steps' those stopped at an iteration cap of 'options'.
+The default deadline itself is measured by 'benchmarks.deadline'.
 """
 
 from __future__ import annotations
@@ -368,6 +372,7 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
         solver=_solver(spec),
         compiled=bool(spec.get("compiled")),
         options=_solver_options(spec),
+        max_time=None,
     )
     build = time.perf_counter() - start
     plant = ModelPlant(ocp, integrator="rk4", substeps=10, seed=spec["seed"])
@@ -445,6 +450,7 @@ def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
         options=_solver_options(spec),
         solver=_solver(spec),
         compiled=bool(spec.get("compiled")),
+        max_time=None,
     )
     trace, mpc, build, loop = run.trace, run.controller, run.build_time, run.wall_time
     xs = run.true_x

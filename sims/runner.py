@@ -48,10 +48,12 @@ def make_controller(
     delay: int | None = None,
     solver: str = "ipopt",
     compiled: bool = False,
+    max_time: float | str | None = "period",
 ) -> Controller:
     """The scenario's MPC ('method' spec, 'N' intervals of 'dt', 'solver' with its
-    'options', at most 'max_iter' iterations per step, NLP functions 'compiled' to C or
-    not), compensating 'delay' control periods of actuation delay (default: the plant's)."""
+    'options', at most 'max_iter' iterations and 'max_time' seconds per step (MPC's default
+    deadline), NLP functions 'compiled' to C or not), compensating 'delay' control periods
+    of actuation delay (default: the plant's)."""
     mpc = MPC(
         scn.ocp,
         method,
@@ -61,6 +63,7 @@ def make_controller(
         compiled=compiled,
         options=options,
         max_iter=max_iter,
+        max_time=max_time,
         verbose=verbose,
     )
     delay = scn.plant.delay if delay is None else delay
@@ -153,6 +156,7 @@ def run(
     verbose: bool = False,
     solver: str = "ipopt",
     compiled: bool = False,
+    max_time: float | str | None = "period",
 ) -> Run:
     """Build the controller and the estimator ('estimator' a name or spec, None for the
     plain loop on the measured state), reset the plant and the estimator to 'scn.x0' and run
@@ -160,13 +164,21 @@ def run(
     says what happened, for example 'crashed at t = 0.90 s: altitude 0.01 m').
 
     ``callback(i, scenario, controller)`` is called after each step (the plant has moved on);
-    'solver' and its 'options' solve each step ('compiled': NLP functions in C),
-    'verbose' prints the solver's output.
+    'solver' and its 'options' solve each step ('compiled': NLP functions in C), capped at
+    'max_time' (MPC's default deadline; None: no cap), 'verbose' prints the solver's output.
     """
     dt = dt or scn.dt
     start = time.perf_counter()
     ctrl = make_controller(
-        scn, method, N, dt, options=options, verbose=verbose, solver=solver, compiled=compiled
+        scn,
+        method,
+        N,
+        dt,
+        options=options,
+        verbose=verbose,
+        solver=solver,
+        compiled=compiled,
+        max_time=max_time,
     )
     est = None if estimator is None else make_estimator(scn, estimator, measure, dt)
     if est is None and measure is not None:
