@@ -67,11 +67,14 @@ def check_trace(trace: Trace) -> None:
 
 
 def failure_masks(trace: Trace) -> tuple[np.ndarray, np.ndarray]:
-    """Per step: whether the solve failed and whether a fallback was applied (empty = none)."""
+    """Per step: whether the solve failed (neither converged nor capped) and whether a
+    fallback was applied (empty = none)."""
     K = len(trace.u)
     success = np.asarray(trace.success, dtype=bool)
     fallback = np.asarray(trace.fallback, dtype=bool)
-    failed = ~success if success.size else np.zeros(K, dtype=bool)
+    capped = np.asarray(trace.capped, dtype=bool)
+    failed = ~success & ~capped if capped.size == success.size else ~success
+    failed = failed if success.size else np.zeros(K, dtype=bool)
     return failed, fallback if fallback.size else np.zeros(K, dtype=bool)
 
 
@@ -168,6 +171,13 @@ def draw_solve_time(ax: Axes, trace: Trace, log: bool | None = None) -> None:
         ax.plot(t, 1e3 * np.asarray(trace.step_time), color="0.6", lw=0.8, label="step (total)")
     ax.plot(t, st, color="C0", lw=1.0, marker=".", ms=2.5, label="solve")
     ax.axhline(np.median(st), color="C0", ls=":", lw=0.9, label=f"median {np.median(st):.3g} ms")
+    if trace.period is not None:
+        ax.axhline(1e3 * trace.period, color="tab:red", ls="--", lw=0.8, label="period")
+    capped = trace._flags("capped")
+    if capped.any():
+        ax.plot(
+            t[capped], st[capped], "+", color="tab:purple", ms=6, label=f"capped ({capped.sum()})"
+        )
     failed, fallback = failure_masks(trace)
     if failed.any():
         ax.plot(

@@ -155,7 +155,7 @@ class Trace:
             solve_time_max=float(np.max(st)) if st.size else float("nan"),
             overhead_median=float(np.median(self.overhead)) if st.size else float("nan"),
             iterations_median=float(np.median(self.iterations)) if st.size else float("nan"),
-            failed_steps=int(np.sum(~self.success & ~self._flags("capped"))),
+            failed_steps=self.failed_steps(),
             fallback_steps=int(np.sum(self.fallback)),
             capped_steps=int(np.sum(self._flags("capped"))),
             recovery_steps=int(np.sum(self._flags("recovery"))),
@@ -164,6 +164,12 @@ class Trace:
             max_violation=self.max_violation(),
             failure=self.failure,
         )
+
+    def failed_steps(self) -> int:
+        """The steps whose solve neither converged nor was capped (see 'capped')."""
+        ok = np.asarray(self.success, dtype=bool)
+        capped = np.asarray(self.capped, dtype=bool)
+        return int(np.sum(~ok & ~capped) if capped.size == ok.size else np.sum(~ok))
 
     def _flags(self, name: str) -> np.ndarray:
         """A per-step flag array, all False where the trace does not record it."""
