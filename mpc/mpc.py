@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from functools import partial
 
 import casadi as ca
@@ -26,6 +27,7 @@ import numpy as np
 from nmpc.ocp.problem import OCP, CompiledOCP
 from nmpc.transcription.buffered import BufferedFunction
 from nmpc.transcription.guess import initial_guess
+from nmpc.transcription.layout import LayoutError
 from nmpc.transcription.nlp import NLP, check_state, nlp_parameters
 from nmpc.transcription.solve import configure
 from nmpc.transcription.solvers import check_flag, check_limits
@@ -169,6 +171,7 @@ class MPC(Controller):
         )
         self._recovery_weight = float(recovery_weight)
         self._twin: MPC | None = None
+        self._twin_built_now = False
         self._check = StateCheck(prob) if recovery and has_state_constraints(prob) else None
         if self._check is not None and recovery == "eager":
             self._build_twin()
@@ -264,8 +267,9 @@ class MPC(Controller):
         p = self.parameters(x, float(t), params)
         if self._check is not None:
             if self._check(x, p[self._slices["p"]], float(t)) > VIOLATION_TOL:
-                return self._recovery_step(x, float(t), params)
-            if self._recovering:
+                if self._twin is not None or self._try_build_twin():
+                    return self._recovery_step(x, float(t), params)
+            elif self._recovering:
                 self._leave_recovery()
         b = self._b
         if self._carry is not None:
@@ -379,6 +383,18 @@ class MPC(Controller):
         self._twin_build_time = time.perf_counter() - start
         return self._twin
 
+    def _try_build_twin(self) -> bool:
+        """Build the twin at its first use; a solver that cannot take its structure (a
+        LayoutError) turns recovery off with a warning, and the step goes on without it."""
+        try:
+            self._build_twin()
+        except LayoutError as err:
+            warnings.warn(f"MPC recovery turned off: {err}", RuntimeWarning, stacklevel=3)
+            self._check = None
+            return False
+        self._twin_built_now = True
+        return True
+
     def _plan_w(self) -> np.ndarray | None:
         """The current plan's primal point (shifted on by fallback steps), if any."""
         if self._accepted is None:
@@ -387,8 +403,7 @@ class MPC(Controller):
 
     def _recovery_step(self, x: np.ndarray, t: float, params: dict | None) -> np.ndarray:
         """A step on the soft twin; the first one starts from the OCP's plan."""
-        built = self._twin is None
-        twin = self._build_twin() if built else self._twin
+        twin = self._twin
         if not self._recovering:
             self._recovering = True
             twin.reset()
@@ -401,8 +416,9 @@ class MPC(Controller):
         u = twin.step(x, t, params)
         self.last = info = twin.last
         info.mode = "recovery"
-        if built:
+        if self._twin_built_now:
             info.extra["build_time"] = self._twin_build_time
+            self._twin_built_now = False
         return u
 
     def _leave_recovery(self) -> None:

@@ -223,3 +223,17 @@ def test_bad_recovery_options():
         MPC(ocp, "multiple_shooting", N=5, recovery_weight=-1.0)
     with pytest.raises(ValueError, match="recovery_weight"):
         soften(ocp.compile(), np.inf)
+
+
+def test_a_solver_that_cannot_take_the_twin_turns_recovery_off_and_the_loop_runs_on():
+    """HPIPM (in the SQP method) needs the stage structure the twin's slacks break: the first
+    recovery step warns, turns recovery off and solves the OCP itself."""
+    ocp = speed_limited_car()
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="sqp:qpsol=hpipm", max_time=None)
+    plant = ModelPlant(ocp)
+    plant.reset(np.array([2.0, 0.0, np.pi / 2, 4.0]))
+    with pytest.warns(RuntimeWarning, match="recovery turned off: sqp cannot take"):
+        tr = closed_loop(ctrl, plant, steps=3)
+    assert not tr.recovery.any() and np.all(np.isfinite(tr.u))
+    with pytest.raises(ValueError, match="sqp cannot take"):  # a LayoutError, at once
+        MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="sqp:qpsol=hpipm", recovery="eager")
