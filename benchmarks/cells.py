@@ -16,7 +16,11 @@ must meet (None: the scenario's dt); 'solver' a solver spec ('ipopt', 'fatrop',
 'sqp:qpsol=hpipm'); 'compiled' whether the NLP functions are compiled to C.
 
 A result is '{"id", "spec", "ok", "error", "metrics", "timing"}': everything that depends on
-the clock is in 'timing', so two runs agree on everything else.
+the clock is in 'timing', so two runs agree on everything else. For that the closed-loop
+cells solve without MPC's default wall-time cap (max_time=None, as the baseline does); their
+timing counts the steps whose solve ('solve_misses') or whole step ('deadline_misses') took
+longer than the period, and 'capped_steps' those stopped at an iteration cap of 'options'.
+The default deadline itself is measured by 'benchmarks.deadline'.
 """
 
 from __future__ import annotations
@@ -293,16 +297,25 @@ def _tracking_metrics(name: str, ocp, t, x, u, ref, position: list[int]) -> dict
 
 
 def _step_metrics(
-    success, fallback, iterations, solve_time, step_time, period: float, margins: np.ndarray | None
+    success,
+    fallback,
+    iterations,
+    solve_time,
+    step_time,
+    period: float,
+    margins: np.ndarray | None,
+    capped=None,
 ) -> tuple[dict, dict]:
-    """Per-step solver statistics (deterministic) and per-step timings."""
+    """Per-step solver statistics (deterministic unless a time cap is hit) and per-step
+    timings; 'capped' flags the steps whose solve stopped at its cap (none by default)."""
+    capped = np.zeros(len(step_time), bool) if capped is None else np.asarray(capped, bool)
     it = np.asarray(iterations, float)
     solve, step = np.asarray(solve_time, float), np.asarray(step_time, float)
     viol = 0.0 if margins is None or margins.size == 0 else float(max(0.0, -margins.min()))
     nviol = 0 if margins is None or margins.size == 0 else int(np.sum(margins.min(axis=1) < -1e-6))
     metrics = {
         "steps": len(step),
-        "failed_steps": int(np.sum(~np.asarray(success, bool))),
+        "failed_steps": int(np.sum(~np.asarray(success, bool) & ~capped)),
         "fallback_steps": int(np.sum(np.asarray(fallback, bool))),
         "max_violation": viol,
         "violation_steps": nviol,
@@ -322,6 +335,8 @@ def _step_metrics(
         "overhead_p95": float(np.percentile(over, 95)),
         "period": period,
         "deadline_misses": int(np.sum(step > period)),
+        "solve_misses": int(np.sum(solve > period)),
+        "capped_steps": int(np.sum(capped)),
     }
     return metrics, timing
 
@@ -336,6 +351,7 @@ def _trace_metrics(trace, period: float) -> tuple[dict, dict]:
         trace.step_time,
         period,
         margins,
+        trace.capped if trace.capped.size == trace.steps else None,
     )
 
 
@@ -362,6 +378,7 @@ def _model_loop(spec: dict) -> tuple[dict, dict]:
         solver=_solver(spec),
         compiled=bool(spec.get("compiled")),
         options=_solver_options(spec),
+        max_time=None,
     )
     build = time.perf_counter() - start
     plant = ModelPlant(ocp, integrator="rk4", substeps=10, seed=spec["seed"])
@@ -439,6 +456,7 @@ def _mujoco_loop(spec: dict) -> tuple[dict, dict]:
         options=_solver_options(spec),
         solver=_solver(spec),
         compiled=bool(spec.get("compiled")),
+        max_time=None,
     )
     trace, mpc, build, loop = run.trace, run.controller, run.build_time, run.wall_time
     xs = run.true_x

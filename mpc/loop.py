@@ -19,6 +19,7 @@ from .plant import Plant
 from .trace import TRACE_FORMATS, Trace
 
 _STATS = ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
+_STATS += ("capped", "recovery", "deadline_missed")
 
 
 def closed_loop(
@@ -133,9 +134,11 @@ class _Run:
         self.estimates: list[tuple[np.ndarray, np.ndarray]] = []
         self.est_time: list[float] = []
         self.failed = ""
+        self.period = float("nan")
 
     def loop(self, steps, dt, reference, progress, callback, estimator, failure) -> None:
         controller, plant = self.controller, self.plant
+        self.period = dt
         x, t = self.xs[0], self.ts[0]
         acted = None
 
@@ -174,7 +177,8 @@ class _Run:
                     self.failed = f"diverged at t = {t:.2f} s: {err}"
                     x, t = plant.state, t + dt
                 row = (info.solve_time, elapsed, info.iterations, info.success, info.fallback)
-                for key, val in zip(_STATS, (*row, info.status, info.cost), strict=True):
+                row += (info.status, info.cost, info.capped, info.mode == "recovery")
+                for key, val in zip(_STATS, (*row, info.deadline_missed), strict=True):
                     self.stats[key].append(val)
                 if info.plan is not None:
                     self.infos.append(info)
@@ -220,6 +224,10 @@ class _Run:
             fallback=np.array(self.stats["fallback"], dtype=bool),
             status=[str(s) for s in self.stats["status"]],
             cost=np.array(self.stats["cost"], dtype=float),
+            capped=np.array(self.stats["capped"], dtype=bool),
+            recovery=np.array(self.stats["recovery"], dtype=bool),
+            deadline_missed=np.array(self.stats["deadline_missed"], dtype=bool),
+            period=self.period,
             margins=_rows(self.margins, n) if same else None,
             state_names=list(getattr(prob, "state_names", [])),
             control_names=list(getattr(prob, "control_names", [])),

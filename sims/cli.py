@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from nmpc.mpc.estimation import block_slices
+from nmpc.mpc.trace import deadline_text
 from nmpc.transcription.interrupt import Interrupted, interruptible
 from nmpc.transcription.outputs import output_path
 from nmpc.transcription.solvers import parse_solver_options
@@ -142,7 +143,12 @@ def print_summary(res: Run, method: str, mismatch: Mismatch) -> None:
             f"{s['solve_time_p95'] * 1e3:.1f} ms, max {s['solve_time_max'] * 1e3:.1f}"
             f" ms; iterations median {s['iterations_median']:.0f}",
         ),
-        ("failures", f"{s['failed_steps']} failed steps, {s['fallback_steps']} fallback steps"),
+        (
+            "failures",
+            f"{s['failed_steps']} failed steps, {s['fallback_steps']} fallback steps, "
+            f"{s['capped_steps']} capped, {s['recovery_steps']} recovery steps",
+        ),
+        ("deadline", deadline_text(s)),
         (
             "model error",
             f"nominal model vs MuJoCo over {pe['horizon']:.2g} s of the applied "
