@@ -252,9 +252,14 @@ STEP_FIELDS = (
     "fallback",
     "status",
     "cost",
+    "capped",
+    "recovery",
+    "deadline_missed",
     "plans",
     "plan_t",
 )
+#: the per-step fields that hold booleans (0 and 1 in the CSV)
+BOOL_FIELDS = ("success", "fallback", "capped", "recovery", "deadline_missed")
 _CSV_MAGIC = "# nmpc trace "
 
 
@@ -304,6 +309,7 @@ def write_csv(trace: Trace, path: str | Path) -> None:
         "u_lb": None if trace.u_lb is None else [float(v) for v in np.ravel(trace.u_lb)],
         "u_ub": None if trace.u_ub is None else [float(v) for v in np.ravel(trace.u_ub)],
         "failure": trace.failure,
+        "period": trace.period,
     }
     with Path(path).open("w", newline="") as fh:
         fh.write(_CSV_MAGIC + json.dumps(meta) + "\n")
@@ -328,6 +334,7 @@ def read_csv(path: str | Path) -> dict:
         "state_names": meta["state_names"],
         "control_names": meta["control_names"],
         "failure": meta["failure"],
+        "period": meta.get("period"),
     }
     for key in ("u_lb", "u_ub"):
         kw[key] = None if meta[key] is None else np.array(meta[key], dtype=float)
@@ -343,7 +350,7 @@ def read_csv(path: str | Path) -> dict:
         a = np.array(cells, dtype=float).reshape(n, *shape)
         if name == "iterations":
             a = a.astype(int)
-        elif name in ("success", "fallback"):
+        elif name in BOOL_FIELDS:
             a = a.astype(bool)
         kw[name] = a
     return kw

@@ -39,7 +39,7 @@ def test_the_default_cap_is_the_period_less_the_margin():
     assert MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="sqp").max_time is None
     with pytest.raises(TypeError, match="max_time must be a number of seconds, 'period' or None"):
         MPC(ocp, "multiple_shooting", N=20, max_time="soon")
-    with pytest.raises(ValueError, match="max_time must be positive"):
+    with pytest.raises(ValueError, match="max_time must be a positive"):
         MPC(ocp, "multiple_shooting", N=20, max_time=-1.0)
     with pytest.raises(TypeError, match="max_time must be a number"):
         MPC(ocp, "multiple_shooting", N=20, max_time=True)
