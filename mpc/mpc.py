@@ -164,12 +164,17 @@ class MPC(Controller):
         self._ref_times = self.T * nlp.reference_taus
         self._x_shape = (self.nx,)
         self._signals = self.prob.signals
+        # the state the last plan predicts one interval on (x(t) before it is measured)
+        S = nlp.shift_w[self._x0_slot] if self._x0_slot is not None else None
+        self._predict = None if S is None else S.toarray() * nlp.x_scale[:, None]
+        self._split = hasattr(self.solver, "linearize")
 
     def reset(self) -> None:
         self._accepted = None  # the last successful SolveResult
         self._warm: tuple | None = None  # its warm start shifted on by failed steps
         self._since_plan = 0
         self.last = StepInfo()
+        self._prepared: tuple | None = None  # (t, params, whether the solver linearised)
 
     # -- the step ------------------------------------------------------------------------
     def parameters(self, x: np.ndarray, t: float, params: dict | None = None) -> np.ndarray:
@@ -194,8 +199,42 @@ class MPC(Controller):
                 return x
         return check_state(x, self.nx, "measured state")
 
+    def prepare(self, t: float, params: dict | None = None) -> None:
+        """The preparation phase of the step at time 't', before its state is measured.
+
+        With a solver that splits its solve (rti), the last plan shifted by one interval is
+        linearised, its predicted state x(t) standing in for the measurement; for other
+        solvers (and before the first plan) the step is only announced. 'feedback(x)' then
+        completes it, as does 'step(x, t)' with the same 't' and 'params'.
+        """
+        t = float(t)
+        ready = self._split and self._accepted is not None and self.warm_start
+        ready = ready and self._since_plan == 0 and self._predict is not None
+        if ready:
+            b = self._b
+            self.parameters(self._predict @ b["x"], t, params)
+            self._shift.run()
+            self.solver.linearize("warm")
+        self._prepared = (t, params, ready)
+
+    def feedback(self, x: np.ndarray) -> np.ndarray:
+        """The feedback phase: the step 'prepare(t)' announced, from the measured 'x'."""
+        if self._prepared is None:
+            raise RuntimeError("feedback(x) needs prepare(t) first")
+        t, params, ready = self._prepared
+        self._prepared = None
+        if not ready:
+            return self.step(x, t, params)
+        x = self._measured(x)
+        self._p[self._slices["x0"]] = x
+        return self._finish(self.solver.feedback("warm"), self._p)
+
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Solve from the measured state 'x' at time 't'; return the first control."""
+        if self._prepared is not None:
+            if self._prepared[0] == t and self._prepared[1] is params:
+                return self.feedback(x)
+            self._prepared = None
         x = self._measured(x)
         p = self.parameters(x, float(t), params)
         b = self._b
@@ -208,8 +247,13 @@ class MPC(Controller):
                 b["x0"][self._x0_slot] = x * self._x0_scale
             b["lam_x0"][:] = b["lam_g0"][:] = 0.0
             variant = "cold"
-        res = self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant)
-        info = StepInfo(res.success, False, "", "", 0, res.solve_time, math.nan, None, None, res)
+        return self._finish(self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant), p)
+
+    def _finish(self, res, p: np.ndarray) -> np.ndarray:
+        """The control of a solve (or the fallback's) and the step's record."""
+        info = StepInfo(
+            res.success, res.fallback, "", "", 0, res.solve_time, math.nan, None, res.timings, res
+        )
         if res.success:
             # the solution stays in the solver's buffers; res copies it before the next solve
             self._accepted, self._warm, self._since_plan = res, None, 0

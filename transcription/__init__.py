@@ -10,6 +10,7 @@ from .layout import LayoutError, StageLayout, stage_layout
 from .nlp import NLP, nlp_parameters
 from .nlpsolver import NLPSolver
 from .parametric import PiecewiseConstant, PolynomialControl
+from .rti import RTI, RTISolver
 from .shooting import MultipleShooting, SingleShooting
 from .simulate import resimulate
 from .solution import Solution
@@ -21,6 +22,7 @@ __all__ = [
     "METHODS",
     "NLP",
     "OUTCOMES",
+    "RTI",
     "SOLVERS",
     "SQP",
     "Collocation",
@@ -33,6 +35,7 @@ __all__ = [
     "OCPSolver",
     "PiecewiseConstant",
     "PolynomialControl",
+    "RTISolver",
     "RungeKutta",
     "SingleShooting",
     "Solution",

@@ -99,8 +99,8 @@ class NLPSolver:
                 ) from None
             raise
 
-    def _bind(self) -> None:
-        """Allocate the buffers, bind them to every instance, write the constant bounds."""
+    def _allocate(self) -> None:
+        """Allocate the buffers (nlpsol's inputs and outputs), write the constant bounds."""
         nlp = self.nlp
         nw, ng, npar = nlp.nw, nlp.ng, nlp.p.shape[0]
         sizes = {"x0": nw, "p": npar, "lbx": nw, "ubx": nw, "lbg": ng, "ubg": ng}
@@ -109,6 +109,11 @@ class NLPSolver:
         b = self.buffers
         b["lbx"][:], b["ubx"][:] = nlp.lbw, nlp.ubw
         b["lbg"][:], b["ubg"][:] = self.to_solver(nlp.lbg), self.to_solver(nlp.ubg)
+
+    def _bind(self) -> None:
+        """Allocate the buffers and bind them to every instance."""
+        self._allocate()
+        b = self.buffers
         bound: dict[int, BufferedFunction] = {}
         self._calls = {}
         for name, fn in self.functions.items():

@@ -80,10 +80,15 @@ class SolveResult:
     and 'lam_g' (CasADi's sign convention), the parameters 'p' it was solved for, the
     'outcome' (one of OUTCOMES), the solver's own 'status', its whole 'message' (the full
     error text when the solver raised), 'iterations' and 'stats' are read from the solver
-    when first asked for (at the latest before its next solve).
+    when first asked for (at the latest before its next solve). 'fallback' and 'timings'
+    are set by solvers with a safeguard or phases of their own (rti).
     """
 
     LAZY = ("w", "f", "g", "lam_x", "lam_g", "p", "outcome", "status", "message", "iterations")
+    #: whether a solver's own safeguard replaced its step by a converged solve (rti)
+    fallback = False
+    #: the times of a solver's phases, e.g. {'prepare_time': ..., 'feedback_time': ...}
+    timings: dict | None = None
 
     def __init__(
         self, success: bool, solve_time: float, fill: Callable[[], dict] | None = None, **fields
