@@ -27,7 +27,8 @@ Safeguards: the QP status and the KKT residual at the linearisation point,
 max(|grad f + J' lam_g + lam_x|_inf, constraint and bound violation), are tracked. A step
 falls back to the converged 'fallback' solver (Ipopt by default, prepared on the same NLP,
 warm-started from the linearisation point) when the QP fails or returns non-finite values,
-or when the residual has grown (and is above 'kkt_tol') for 'divergence' consecutive steps;
+or when the residual has grown at each of the last 'divergence' steps and by a factor of more
+than 'growth' over them (a steady residual, that of a moving reference, is no divergence);
 its result says so ('fallback').
 """
 
@@ -41,6 +42,7 @@ import casadi as ca
 import numpy as np
 
 from .buffered import BufferedFunction
+from .codegen import compiled_function
 from .layout import stage_layout
 from .nlp import NLP
 from .nlpsolver import NLPSolver
@@ -67,7 +69,7 @@ class RTI(Solver):
     conic plugin, default 'hpipm') with 'qp_options', 'min_eig' (the eigenvalue floor of the
     exact Hessian, default 1e-6), 'fallback' (a solver spec, default 'ipopt'; '' for none),
     'divergence' (consecutive steps of a growing KKT residual that trigger the fallback,
-    default 3) and 'kkt_tol' (below it a growing residual is not divergence, default 1e-3).
+    default 3) and 'growth' (the factor the residual must grow by over them, default 10).
     """
 
     plugin = "rti"
@@ -79,7 +81,7 @@ class RTI(Solver):
         "min_eig": "float",
         "fallback": "str",
         "divergence": "int",
-        "kkt_tol": "float",
+        "growth": "float",
     }
 
     @classmethod
@@ -91,8 +93,10 @@ class RTI(Solver):
             raise ValueError(f"rti option 'iterations' must be at least 1, got {value}")
         if key == "divergence" and value < 1:
             raise ValueError(f"rti option 'divergence' must be at least 1, got {value}")
-        if key in ("min_eig", "kkt_tol") and not value > 0:
-            raise ValueError(f"rti option {key!r} must be positive, got {value}")
+        if key == "min_eig" and not value > 0:
+            raise ValueError(f"rti option 'min_eig' must be positive, got {value}")
+        if key == "growth" and not value > 1:
+            raise ValueError(f"rti option 'growth' must be more than 1, got {value}")
         if key == "qp" and not ca.has_conic(value):
             raise ValueError(f"rti option 'qp': no QP solver {value!r} in CasADi")
         if key == "qp_options" and self.options.get("qp", "hpipm") == "hpipm":
@@ -191,7 +195,7 @@ class RTISolver(NLPSolver):
                 nlp, compiled=compiled, verbose=verbose, variants={"warm": _warm(spec)}
             )
         self.divergence = int(first.get("divergence", 3))
-        self.kkt_tol = float(first.get("kkt_tol", 1e-3))
+        self.growth = float(first.get("growth", 10.0))
         self.compiled = compiled
         self.library = None
         self._pending: SolveResult | None = None
@@ -220,7 +224,9 @@ class RTISolver(NLPSolver):
         if self._clip:  # dense blocks, the eigenvalues clipped after each evaluation
             blocks = _blocks(nlp, H)
             h_out = ca.vertcat(*[ca.vec(ca.densify(H[b, b])) for b in blocks])
-            H_sp = ca.diagcat(*[ca.Sparsity.dense(b.stop - b.start) for b in blocks])
+            H_sp = ca.diagcat(
+                *[ca.Sparsity.dense(b.stop - b.start, b.stop - b.start) for b in blocks]
+            )
             self._groups = _size_groups(blocks)
         else:
             h_out, H_sp = H, H.sparsity()
@@ -235,8 +241,6 @@ class RTISolver(NLPSolver):
             ["qp_h", "qp_g", "qp_a", "qp_lba", "qp_uba", "qp_lbx", "qp_ubx", "kkt"],
         )
         if compiled:
-            from .codegen import compiled_function
-
             lin = compiled_function(lin)
         opts = {**_QP_DEFAULTS.get(qp, {}), **qp_options, "error_on_fail": False}
         opts["print_time"] = False
@@ -263,9 +267,10 @@ class RTISolver(NLPSolver):
         qp_arrays.update(x=self._dw, lam_a=b["lam_g"], lam_x=b["lam_x"])
         self._qp = BufferedFunction(self.qp, qp_arrays)
         self._h = q["h"]
-        self._objective = BufferedFunction(
-            ca.Function("rti_objective", [w, p], [nlp.f, g], ["x", "p"], ["f", "g"]), b
-        )
+        objective = ca.Function("rti_objective", [w, p], [nlp.f, g], ["x", "p"], ["f", "g"])
+        if compiled:
+            objective = compiled_function(objective)
+        self._objective = BufferedFunction(objective, b)
         # the initial-state rows: g = w_x0 - x0 / x_scale, the QP's bounds x0 / x_scale - wb
         rows = [s.index for s in nlp.g_slots if s.kind == "x0"]
         x0_slot = next((s.index for s in nlp.w_slots if s.kind == "x" and s.tau == 0.0), None)
@@ -281,8 +286,7 @@ class RTISolver(NLPSolver):
             self._x0_scale = 1.0 / nlp.x_scale
 
     def _reset_monitor(self) -> None:
-        self._last_kkt = np.inf
-        self._growing = 0
+        self._history: list[float] = []
 
     # -- the two phases ------------------------------------------------------------------
     def linearize(self, variant: str = "cold") -> None:
@@ -329,12 +333,7 @@ class RTISolver(NLPSolver):
                 self._regularise()
             ok, status = self._qp_step(b, q)
             done += 1
-        if kkt0 > self._last_kkt and kkt0 > self.kkt_tol:
-            self._growing += 1
-        else:
-            self._growing = 0
-        self._last_kkt = kkt0
-        diverging = self._growing >= self.divergence
+        diverging = self._diverging(kkt0)
         fallback = (not ok or diverging) and self.fallback_solver is not None
         stats = {"iter_count": done, "kkt": kkt0, "success": ok, "return_status": status}
         if fallback:
@@ -342,6 +341,7 @@ class RTISolver(NLPSolver):
             ok, status, done = self._fallback(b)
             stats.update(return_status=f"fallback ({why}): {status}", success=ok)
             self._reset_monitor()
+        self._objective.run()  # f and g at the new point, in the buffers as nlpsol leaves them
         total = time.perf_counter() - start + prepare_time
         stats["t_wall_total"] = total
         res = SolveResult(ok, total, partial(self._fields, stats))
@@ -349,6 +349,21 @@ class RTISolver(NLPSolver):
         res.timings = {"prepare_time": prepare_time, "feedback_time": feedback_time}
         self._pending = res
         return res
+
+    def _diverging(self, kkt: float) -> bool:
+        """Whether the residual grew at each of the last 'divergence' steps, by more than
+        'growth' in all (a non-finite residual diverges at once)."""
+        if not np.isfinite(kkt):
+            return True
+        h = self._history
+        h.append(kkt)
+        if len(h) > self.divergence + 1:
+            del h[0]
+        return (
+            len(h) == self.divergence + 1
+            and all(a < b for a, b in zip(h, h[1:], strict=False))
+            and h[-1] > self.growth * h[0]
+        )
 
     def _qp_step(self, b: dict, q: dict) -> tuple[bool, str]:
         if self._x0_rows is not None:
@@ -375,7 +390,6 @@ class RTISolver(NLPSolver):
 
     def _fields(self, stats: dict) -> dict:
         b = self.buffers
-        self._objective.run()
         finite = bool(np.isfinite(b["x"]).all())
         outcome, status = self.solver.outcome(stats)
         return {
