@@ -15,7 +15,18 @@ machine load (os.getloadavg) is reported before and after.
   7  iLQR on P3: median and p95 step (< 2 ms, < 10 ms)
   8  first (cold) MPC step on P3: its Ipopt iterations / a default cold Ipopt solve's (== 1)
 
-    python -m nmpc.benchmarks.targets [--repeat 3] [--out targets.json]
+and of issue 11 (the real-time iteration, solver='rti', compiled, against the hand-written
+Ipopt loop and the converged nmpc Ipopt MPC, all three interleaved):
+
+  9  RTI on P2 per step / hand-written Ipopt per step (<= 0.05, moonshot 0.035), the
+     closed-loop cost within 2 % of the converged Ipopt MPC's, the setpoint reached
+     (final |p - p_ref| < 0.02 m and speed < 0.02 m/s, benchmarks/PROBLEMS.md's check)
+ 10  RTI on P3 per step / hand-written Ipopt per step (<= 0.08), the cost within 2 %
+
+The feedback latency (the QP with the measured state, the control out) is reported beside
+the whole step (preparation plus feedback).
+
+    python -m nmpc.benchmarks.targets [--repeat 3] [--out targets.json] [--only rti]
 """
 
 from __future__ import annotations
@@ -58,6 +69,9 @@ def _nmpc_loop(ctrl, ocp, name: str) -> dict:
         "iterations": tr.iterations,
         "cost": _loop_cost(ocp, tr),
         "failed": int((~tr.success).sum()),
+        "feedback": tr.feedback_time,
+        "fallback": int(tr.fallback.sum()),
+        "x_final": tr.x[-1],
     }
 
 
@@ -113,6 +127,43 @@ def compare_loops(name: str, solver: str, repeat: int) -> dict:
         "ratio": a["step_median"] / b["step_median"],
         "cost_gap": abs(a["cost"] - b["cost"]) / abs(b["cost"]),
     }
+
+
+def compare_rti(name: str, repeat: int) -> dict:
+    """RTI (compiled) against the hand-written Ipopt loop and nmpc's converged Ipopt MPC."""
+    from nmpc.mpc import MPC
+    from nmpc.ocp.library import get_problem
+
+    ocp = get_problem(name)
+    N, dt = ocp.meta["N"], ocp.meta["dt"]
+    start = time.perf_counter()
+    rti = MPC(ocp, "multiple_shooting", N=N, dt=dt, solver="rti", compiled=True)
+    build = time.perf_counter() - start
+    ipopt = MPC(ocp, "multiple_shooting", N=N, dt=dt)
+    base = baseline.BaselineMPC(baseline.tracking_problem(name), N, dt, solver="ipopt")
+    ours, theirs, converged = [], [], []
+    for _ in range(repeat):
+        ours.append(_nmpc_loop(rti, ocp, name))
+        theirs.append(_baseline_loop(base, name))
+        converged.append(_nmpc_loop(ipopt, ocp, name))
+    a, b, c = _summary(ours), _summary(theirs), _summary(converged)
+    feedback = np.min([r["feedback"] for r in ours], axis=0)
+    a.update(
+        build_time=build,
+        feedback_median=float(np.nanmedian(feedback)),
+        feedback_p95=float(np.nanpercentile(feedback, 95)),
+        fallback=ours[0]["fallback"],
+    )
+    x = ours[0]["x_final"]
+    out = {"nmpc": a, "baseline": b, "ipopt": c}
+    out["ratio"] = a["step_median"] / b["step_median"]
+    out["feedback_ratio"] = a["feedback_median"] / b["step_median"]
+    out["cost_gap"] = (a["cost"] - c["cost"]) / abs(c["cost"])
+    if name == "quadrotor_hover":
+        error = float(np.linalg.norm(x[:3] - ocp.meta["xref"][:3]))
+        out["reached"] = bool(error < 0.02 and np.linalg.norm(x[3:6]) < 0.02)
+        out["final_error"] = error
+    return out
 
 
 def second_start(name: str = "quadrotor_hover") -> dict:
@@ -255,10 +306,16 @@ def cold_first_step() -> dict:
     return {"mpc_first_step": ctrl.last.iterations, "cold_solve": sol.iterations}
 
 
-def run(repeat: int = 3) -> dict:
-    """Every target in one run."""
+def run(repeat: int = 3, only: str | None = None) -> dict:
+    """Every target in one run (only='rti': targets 9 and 10)."""
     load = [os.getloadavg()]
     out: dict = {"repeat": repeat}
+    for name in LOOPS:
+        out[f"rti_{name}"] = compare_rti(name, repeat)
+    if only == "rti":
+        load.append(os.getloadavg())
+        out["load"] = {"before": list(load[0]), "after": list(load[1]), "cpus": os.cpu_count()}
+        return out
     for name in LOOPS:
         out[f"ipopt_{name}"] = compare_loops(name, "ipopt", repeat)
         out[f"fatrop_{name}"] = compare_loops(name, "fatrop", repeat)
@@ -272,12 +329,38 @@ def run(repeat: int = 3) -> dict:
     return out
 
 
+def _ms(v) -> str:
+    return "-" if v is None else f"{1e3 * v:.2f} ms"
+
+
+def rti_rows(r: dict) -> list[tuple[str, str, str, str]]:
+    """(target, measured, goal, met) rows of targets 9 and 10."""
+    rows = []
+    for i, (name, short, goal) in enumerate(
+        (("quadrotor_hover", "P2", 0.05), ("car_circle", "P3", 0.08)), start=9
+    ):
+        c = r[f"rti_{name}"]
+        n = c["nmpc"]
+        reached = c.get("reached", True)
+        met = c["ratio"] <= goal and abs(c["cost_gap"]) <= 0.02 and reached
+        where = f", setpoint {'reached' if reached else 'NOT reached'}" if "reached" in c else ""
+        rows.append(
+            (
+                f"{i}. RTI {short} per step / hand-written Ipopt",
+                f"{c['ratio']:.3f}x ({_ms(n['step_median'])} / {_ms(c['baseline']['step_median'])}"
+                f"; feedback {_ms(n['feedback_median'])} = {c['feedback_ratio']:.3f}x; "
+                f"J_cl {c['cost_gap']:+.2%} of converged Ipopt MPC{where}; "
+                f"{n['fallback']} fallback steps)",
+                f"<= {goal}x{' (moonshot 0.035x)' if short == 'P2' else ''}, J_cl within 2 %",
+                "yes" if met else "NO",
+            )
+        )
+    return rows
+
+
 def table(r: dict) -> list[tuple[str, str, str, str]]:
     """(target, measured, goal, met) rows."""
-
-    def ms(v):
-        return "-" if v is None else f"{1e3 * v:.2f} ms"
-
+    ms = _ms
     rows = []
     for i, (solver, goal) in enumerate((("ipopt", 0.5), ("fatrop", 1.0)), start=1):
         for name, short in zip(LOOPS, ("P2", "P3"), strict=True):
@@ -344,7 +427,7 @@ def table(r: dict) -> list[tuple[str, str, str, str]]:
             "yes" if c["mpc_first_step"] == c["cold_solve"] else "NO",
         )
     )
-    return rows
+    return rows + rti_rows(r)
 
 
 def step_rows(r: dict) -> list[str]:
@@ -370,11 +453,33 @@ def step_rows(r: dict) -> list[str]:
     return lines
 
 
+def rti_step_rows(r: dict) -> list[str]:
+    """Per-step time and feedback latency of RTI beside the converged loops."""
+    lines = [
+        "| MS N = 20, per step | P2 step ms | P2 feedback ms | P3 step ms | P3 feedback ms |",
+        "|---|---|---|---|---|",
+    ]
+    for label, side in (
+        ("nmpc rti, compiled=True", "nmpc"),
+        ("nmpc default (Ipopt)", "ipopt"),
+        ("hand-written CasADi nlpsol + Ipopt", "baseline"),
+    ):
+        cells = []
+        for name in LOOPS:
+            c = r[f"rti_{name}"][side]
+            fb = c.get("feedback_median")
+            cells += [f"{1e3 * c['step_median']:.3f}", "-" if fb is None else f"{1e3 * fb:.3f}"]
+        lines.append(f"| {label} | {' | '.join(cells)} |")
+    return lines
+
+
 def markdown(r: dict) -> str:
     """The tables as markdown, with the load they were measured under."""
-    lines = [*step_rows(r), ""]
+    full = "cold_step" in r
+    lines = [*step_rows(r), ""] if full else []
+    lines += [*rti_step_rows(r), ""]
     lines += ["| target | measured | goal | met |", "|---|---|---|---|"]
-    lines += [f"| {' | '.join(row)} |" for row in table(r)]
+    lines += [f"| {' | '.join(row)} |" for row in (table(r) if full else rti_rows(r))]
     ld = r["load"]
     lines.append("")
     lines.append(
@@ -391,10 +496,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--repeat", type=int, default=3, help="identical closed loops each")
     parser.add_argument("--out", default=None, help="write the measurements (.json)")
+    parser.add_argument("--only", choices=["rti"], default=None, help="run targets 9-10 only")
     args = parser.parse_args(argv)
     if args.repeat < 1:
         raise SystemExit("--repeat must be at least 1")
-    result = run(args.repeat)
+    result = run(args.repeat, args.only)
     print(markdown(result))
     if args.out:
         with open(args.out, "w") as fh:

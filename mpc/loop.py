@@ -69,6 +69,7 @@ def closed_loop(
         k: []
         for k in ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
     }
+    stats["feedback_time"] = []
     estimates, est_time = [], []
     acted = None
     failed = ""
@@ -96,6 +97,7 @@ def closed_loop(
             ("fallback", info.fallback),
             ("status", info.status),
             ("cost", info.cost),
+            ("feedback_time", info.extra.get("feedback_time", np.nan)),
         ):
             stats[key].append(val)
         if info.plan is not None:
@@ -137,6 +139,7 @@ def closed_loop(
         plan_t=np.array(plan_ts) if len(plans) == done else None,
         solve_time=np.array(stats["solve_time"]),
         step_time=np.array(stats["step_time"]),
+        feedback_time=np.array(stats["feedback_time"], dtype=float),
         iterations=np.array(stats["iterations"], dtype=int),
         success=np.array(stats["success"], dtype=bool),
         fallback=np.array(stats["fallback"], dtype=bool),

@@ -25,6 +25,13 @@ class Summary(dict):
                     f"max {ms('solve_time_max')}",
                 ),
                 ("overhead", f"median {ms('overhead_median')} per step outside the solver"),
+            ]
+            + (
+                [("feedback", f"median {ms('feedback_time_median')} (measurement to control)")]
+                if np.isfinite(self.get("feedback_time_median", np.nan))
+                else []
+            )
+            + [
                 ("iterations", f"median {self['iterations_median']:.3g}"),
                 (
                     "failures",
@@ -49,6 +56,8 @@ class Trace:
     ``ref``: the reference at each t (K+1, nr) when the controller tracks one;
     ``plans``: the predicted state trajectories (K, N+1, nx) and ``plan_t`` their times;
     per step: ``solve_time`` (solver wall time), ``step_time`` (the whole ``step`` call),
+    'feedback_time' (a split solver's feedback phase, the latency from the measurement to
+    the control; NaN for solvers that do not split),
     ``iterations``, ``success``, ``fallback`` (the controller applied a fallback),
     ``status``, ``cost`` (the NLP objective); ``margins`` (K+1, nh): the constraint
     margins ub - h and h - lb stacked, negative where violated. 'x_true': the plant's
@@ -65,6 +74,7 @@ class Trace:
     plan_t: np.ndarray | None = None
     solve_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     step_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    feedback_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     success: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     fallback: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
@@ -136,6 +146,7 @@ class Trace:
             solve_time_p95=float(np.percentile(st, 95)) if st.size else float("nan"),
             solve_time_max=float(np.max(st)) if st.size else float("nan"),
             overhead_median=float(np.median(self.overhead)) if st.size else float("nan"),
+            feedback_time_median=_finite_median(self.feedback_time),
             iterations_median=float(np.median(self.iterations)) if st.size else float("nan"),
             failed_steps=int(np.sum(~self.success)),
             fallback_steps=int(np.sum(self.fallback)),
@@ -198,6 +209,12 @@ class Trace:
         for k in ("state_names", "control_names"):
             kw[k] = [str(s) for s in kw.get(k, [])]
         return cls(**kw)
+
+
+def _finite_median(v: np.ndarray) -> float:
+    """The median of the finite entries (NaN if there are none)."""
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")
 
 
 def _rmse(e: np.ndarray) -> float:
