@@ -36,11 +36,11 @@ def test_rti_iterations_reach_ipopt_on_p1_first_mpc_step():
     assert plan[-1] == pytest.approx([0.0, np.pi, 0.0, 0.0], abs=1e-8)
 
 
-@pytest.mark.parametrize(("hessian", "iterations"), [("gauss_newton", 100), ("exact", 40)])
+@pytest.mark.parametrize(("hessian", "iterations"), [("gauss_newton", 100), ("exact", 60)])
 def test_hessians_converge_to_ipopt_and_converged_sqp(hessian, iterations):
     """Both Hessians converge on P1 (open loop); the exact one, regularised by eigenvalue
-    clipping, in fewer steps (measured: 40 steps to a cost error 1e-7, a violation 1e-9;
-    Gauss-Newton 100 steps to 1e-8)."""
+    clipping, in fewer steps (measured: 60 steps to a cost error 1e-9, a violation 2e-10;
+    Gauss-Newton 100 steps to 1e-10; full steps from the cold guess, no globalisation)."""
     ocp = get_problem("cartpole_swingup")
     ipopt = solve(ocp, "multiple_shooting", N=50)
     sqp = solve(ocp, "multiple_shooting", N=50, solver="sqp:qpsol=hpipm")
@@ -100,7 +100,21 @@ def test_split_step_tracks_like_the_fused_one_and_reports_its_latency():
 
 
 def test_fallback_keeps_the_cartpole_swing_up_alive():
-    """FILLED IN BELOW"""
+    """The cart-pole swing-up from hanging with a hard track limit |p| <= 0.4: the QP of the
+    first warm step (linearised at the plan of a one-step RTI from the guess) is infeasible,
+    that step falls back to Ipopt, and RTI takes over from its solution (measured: 1 of 100
+    steps fell back, step 1; upright from step 30)."""
+    ocp = get_problem("cartpole_mpc", track=0.4, soft_track=False)
+    ctrl = MPC(ocp, "multiple_shooting", N=40, dt=0.05, solver="rti")
+    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+    plant.reset(np.zeros(4))
+    tr = closed_loop(ctrl, plant, steps=100)
+    fell_back = np.flatnonzero(tr.fallback)
+    assert 1 <= fell_back.size <= 3
+    assert all(tr.status[i].startswith("fallback") for i in fell_back)
+    assert tr.success.all() and tr.steps == 100
+    assert np.cos(tr.x[-20:, 1]) == pytest.approx(-1.0, abs=1e-3)  # upright, the last second
+    assert np.max(np.abs(tr.x[:, 0])) < 0.4 + 1e-3
 
 
 def test_bad_specs_are_named_errors():

@@ -48,11 +48,15 @@ from .nlp import NLP
 from .nlpsolver import NLPSolver
 from .solvers import Solver, SolveResult, check_limits, get_solver, register_solver
 
-#: the QP solvers' quiet defaults; HPIPM's residual tolerances: at 1e-8 and below its
-#: iterations stall at every other P2 step (100 iterations, no success), at 1e-6 they do not
+#: the QP solvers' quiet defaults. HPIPM: its 'speed_abs' mode (measured: P2 steps 0.28 ms
+#: against 0.35 ms in its default mode, the same closed-loop cost; P1 converges to Ipopt's
+#: cost to 1e-10), residual tolerances 1e-6 (at 1e-10 it stops at its iteration limit on P1)
 _QP_DEFAULTS = {
     "hpipm": {
-        "hpipm": {"res_g_max": 1e-6, "res_b_max": 1e-6, "res_d_max": 1e-6, "res_m_max": 1e-6}
+        "hpipm": {
+            "mode": "speed_abs",
+            **{f"res_{r}_max": 1e-6 for r in "gbdm"},
+        }
     },
     "qpoases": {"printLevel": "none"},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
