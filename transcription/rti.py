@@ -341,7 +341,7 @@ class RTISolver(NLPSolver):
         fallback = (not ok or diverging) and self.fallback_solver is not None
         stats = {"iter_count": done, "kkt": kkt0, "success": ok, "return_status": status}
         if fallback:
-            why = "diverging" if ok else "QP failed"
+            why = "diverging" if ok else f"QP status {status}"
             ok, status, done = self._fallback(b)
             stats.update(return_status=f"fallback ({why}): {status}", success=ok)
             self._reset_monitor()
