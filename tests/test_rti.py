@@ -72,6 +72,22 @@ def test_first_controls_of_a_p2_loop_agree_with_ipopt():
     assert np.max(np.abs(controls["rti"] - controls["ipopt"])) < 1e-2
 
 
+def test_condensed_qp_steps_like_the_sparse_qp():
+    """The same RTI loop on P3 (30 steps) with the QP condensed to the controls and solved by
+    daqp, and with OSQP (tolerances 1e-9) on the whole sparse QP: the same controls (measured
+    max difference 4e-9; HPIPM's looser tolerance of 1e-6 moves them by up to 5e-3)."""
+    ocp = get_problem("car_circle")
+    controls = []
+    for qp in ("osqp", "condensed"):
+        ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver=f"rti:qp={qp!r}")
+        plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+        plant.reset(ocp.meta["x0"])
+        tr = closed_loop(ctrl, plant, steps=30)
+        assert tr.success.all() and not tr.fallback.any()
+        controls.append(tr.u)
+    assert np.max(np.abs(controls[0] - controls[1])) < 1e-6
+
+
 def test_split_step_tracks_like_the_fused_one_and_reports_its_latency():
     """prepare(t) linearises at the shifted plan with its predicted state, feedback(x) only
     writes the measured x0 into the QP: on P3 (RK4 plant with 10 substeps) its controls
@@ -133,8 +149,11 @@ def test_bad_specs_are_named_errors():
         MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti:iterations=1.5")
     with pytest.raises(ValueError, match="max_time"):
         MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti", max_time=0.01)
-    with pytest.raises(LayoutError, match="hpipm"):
+    with pytest.raises(LayoutError, match="multiple shooting"):
         MPC(ocp, "single_shooting", N=20, dt=0.05, solver="rti")
+    soft = get_problem("cartpole_mpc", N=10)  # the soft track limit's slacks: not stage-wise
+    with pytest.raises(LayoutError, match="hpipm"):
+        MPC(soft, "multiple_shooting", N=10, dt=0.05, solver="rti")
     ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti")
     with pytest.raises(RuntimeError, match="prepare"):
         ctrl.feedback(ocp.meta["x0"])

@@ -21,7 +21,7 @@ everything above (one compiled Function) before the measured state is known; 'fe
 writes the initial-state rows (x_0 - x0) / x_scale = 0 of the QP, the only place x0 enters:
 their bounds become x0 / x_scale - wb_x0, and solves the QP (CasADi's conic: 'hpipm' with
 the stage dimensions of 'layout.stage_layout', or any conic plugin on the whole sparse QP,
-'qpoases', 'daqp', 'osqp', ...).
+'qpoases', 'daqp', 'osqp', ...; or 'condensed', the dense QP in the controls and daqp).
 
 Safeguards: the QP status and the KKT residual at the linearisation point,
 max(|grad f + J' lam_g + lam_x|_inf, constraint and bound violation), are tracked. A step
@@ -43,7 +43,8 @@ import numpy as np
 
 from .buffered import BufferedFunction
 from .codegen import compiled_function
-from .layout import stage_layout
+from .condensed import CondensedQP
+from .layout import LayoutError, stage_layout
 from .nlp import NLP
 from .nlpsolver import NLPSolver
 from .solvers import Solver, SolveResult, check_limits, get_solver, register_solver
@@ -70,7 +71,8 @@ class RTI(Solver):
     """Real-time iteration: 'iterations' SQP steps (default 1) per solve, each one QP.
 
     Options: 'iterations', 'hessian' ('auto', 'gauss_newton' or 'exact'), 'qp' (a CasADi
-    conic plugin, default 'hpipm') with 'qp_options', 'min_eig' (the eigenvalue floor of the
+    conic plugin, default 'hpipm', or 'condensed': 'condensed.CondensedQP' and daqp) with
+    'qp_options', 'min_eig' (the eigenvalue floor of the
     exact Hessian, default 1e-6), 'fallback' (a solver spec, default 'ipopt'; '' for none),
     'divergence' (consecutive steps of a growing KKT residual that trigger the fallback,
     default 3) and 'growth' (the factor the residual must grow by over them, default 10).
@@ -101,7 +103,7 @@ class RTI(Solver):
             raise ValueError(f"rti option 'min_eig' must be positive, got {value}")
         if key == "growth" and not value > 1:
             raise ValueError(f"rti option 'growth' must be more than 1, got {value}")
-        if key == "qp" and not ca.has_conic(value):
+        if key == "qp" and value != "condensed" and not ca.has_conic(value):
             raise ValueError(f"rti option 'qp': no QP solver {value!r} in CasADi")
         if key == "qp_options" and self.options.get("qp", "hpipm") == "hpipm":
             if {"N", "nx", "nu", "ng"} & set(value):
@@ -180,6 +182,11 @@ class RTISolver(NLPSolver):
         self.iterations = {n: int(o.get("iterations", 1)) for n, o in opts.items()}
         first = next(iter(opts.values()))
         qp = first.get("qp", "hpipm")
+        if not isinstance(nlp.w, ca.SX):
+            raise LayoutError(
+                f"rti linearises SX NLPs with states as variables (multiple shooting, "
+                f"collocation); {nlp.method!r} on {nlp.prob.name!r} is MX"
+            )
         self.layout = stage_layout(nlp, "rti with hpipm") if qp == "hpipm" else None
         perm = None if self.layout is None else self.layout.perm
         self._perm = None if perm is None or np.array_equal(perm, np.arange(nlp.ng)) else perm
@@ -246,30 +253,46 @@ class RTISolver(NLPSolver):
         )
         if compiled:
             lin = compiled_function(lin)
-        opts = {**_QP_DEFAULTS.get(qp, {}), **qp_options, "error_on_fail": False}
-        opts["print_time"] = False
-        if verbose:
-            opts.pop("printLevel", None)
-        if self.layout is not None:
-            lay = self.layout
-            opts.update(N=lay.N, nx=lay.nx, nu=lay.nu, ng=lay.ng)
-        conic = ca.conic("rti_qp", qp, {"h": H_sp, "a": J.sparsity()}, opts)
-        # called from a Function around it: hpipm evaluated through a buffer of its own
-        # returns a different (wrong) step than a call (CasADi 3.8.2), the wrapper does not
-        args = [ca.MX.sym(n, conic.sparsity_in(i)) for i, n in enumerate(conic.name_in())]
-        self.qp = ca.Function("rti_qp", args, conic.call(args), conic.name_in(), conic.name_out())
-        self._conic = conic
-        self.functions = {"linearize": lin, "qp": self.qp}
         b = self.buffers
-        q = {n: np.zeros(self.qp.nnz_in(i)) for i, n in enumerate(self.qp.name_in())}
-        self._qp_in = q
         self._dw = np.zeros(nw)
         self._kkt = np.zeros(1)
+        self._condensed = None
+        if qp == "condensed":
+            self._condensed = CondensedQP(nlp, H_sp, J.sparsity())
+            sizes = {"h": H_sp.nnz(), "g": nw, "a": J.nnz(), "lba": ng, "uba": ng}
+            q = {k: np.zeros(n) for k, n in {**sizes, "lbx": nw, "ubx": nw}.items()}
+            self.functions = {"linearize": lin}
+        else:
+            opts = {**_QP_DEFAULTS.get(qp, {}), **qp_options, "error_on_fail": False}
+            opts["print_time"] = False
+            if verbose:
+                opts.pop("printLevel", None)
+            if self.layout is not None:
+                lay = self.layout
+                opts.update(N=lay.N, nx=lay.nx, nu=lay.nu, ng=lay.ng)
+            try:
+                conic = ca.conic("rti_qp", qp, {"h": H_sp, "a": J.sparsity()}, opts)
+            except RuntimeError as err:
+                if self.layout is None:
+                    raise
+                raise LayoutError(
+                    f"rti with hpipm cannot take the stage structure of {nlp.method!r} on "
+                    f"{nlp.prob.name!r} (qp='condensed' or 'osqp' can): {err}"
+                ) from None
+            # called from a Function around it: hpipm evaluated through a buffer of its own
+            # returns a different (wrong) step than a call (CasADi 3.8.2), the wrapper does not
+            args = [ca.MX.sym(n, conic.sparsity_in(i)) for i, n in enumerate(conic.name_in())]
+            self.qp = ca.Function(
+                "rti_qp", args, conic.call(args), conic.name_in(), conic.name_out()
+            )
+            self.functions = {"linearize": lin, "qp": self.qp}
+            q = {n: np.zeros(self.qp.nnz_in(i)) for i, n in enumerate(self.qp.name_in())}
+            qp_arrays = dict(q)
+            qp_arrays.update(x=self._dw, lam_a=b["lam_g"], lam_x=b["lam_x"])
+            self._qp = BufferedFunction(self.qp, qp_arrays)
+        self._qp_in = q
         out = {f"qp_{k}": q[k] for k in ("h", "g", "a", "lba", "uba", "lbx", "ubx")}
         self._lin = BufferedFunction(lin, {**b, **out, "kkt": self._kkt})
-        qp_arrays = dict(q)
-        qp_arrays.update(x=self._dw, lam_a=b["lam_g"], lam_x=b["lam_x"])
-        self._qp = BufferedFunction(self.qp, qp_arrays)
         self._h = q["h"]
         objective = ca.Function("rti_objective", [w, p], [nlp.f, g], ["x", "p"], ["f", "g"])
         if compiled:
@@ -302,10 +325,15 @@ class RTISolver(NLPSolver):
             self._pending = None
         if variant == "cold":
             self._reset_monitor()
+        self._linearize()
+        self._prepare_time = time.perf_counter() - start
+
+    def _linearize(self) -> None:
         self._lin.run()
         if self._clip:
             self._regularise()
-        self._prepare_time = time.perf_counter() - start
+        if self._condensed is not None:
+            self._condensed.prepare(self._qp_in)
 
     def _regularise(self) -> None:
         """Each block of the Hessian (in the QP's buffer) with eigenvalues below min_eig
@@ -332,9 +360,7 @@ class RTISolver(NLPSolver):
         done = 1
         while ok and done < self.iterations[variant]:
             b["x0"][:], b["lam_x0"][:], b["lam_g0"][:] = b["x"], b["lam_x"], b["lam_g"]
-            self._lin.run()
-            if self._clip:
-                self._regularise()
+            self._linearize()
             ok, status = self._qp_step(b, q)
             done += 1
         diverging = self._diverging(kkt0)
@@ -374,11 +400,17 @@ class RTISolver(NLPSolver):
             v = b["p"][self._x0_p] * self._x0_scale - b["x0"][self._x0_w]
             q["lba"][self._x0_rows] = v
             q["uba"][self._x0_rows] = v
-        self._qp.run()
-        st = self._qp.stats()
-        ok = bool(st.get("success", False)) and bool(np.isfinite(self._dw.sum()))
+        if self._condensed is not None:
+            ok = self._condensed.solve(q, self._dw, b["lam_x"], b["lam_g"])
+            status = "daqp success" if ok else "daqp failed"
+        else:
+            self._qp.run()
+            st = self._qp.stats()
+            ok = bool(st.get("success", False))
+            status = str(st.get("return_status", ""))
+        ok = ok and bool(np.isfinite(self._dw.sum()))
         np.add(b["x0"], self._dw, out=b["x"])
-        return ok, str(st.get("return_status", ""))
+        return ok, status
 
     def _fallback(self, b: dict) -> tuple[bool, str, int]:
         """The converged solver from the linearisation point (the measured x0 in its slot)."""
