@@ -11,7 +11,7 @@ sign convention: grad f + J' lam_g + lam_x = 0 at a KKT point). The Hessian H is
 
   gauss_newton  the objective's own Hessian, the constraints' curvature dropped (the
                 default when f is quadratic in w: then it is constant and positive
-                semidefinite for a convex cost);
+                semidefinite for a convex cost; for another f it is clipped as below);
   exact         the Hessian of the Lagrangian f + lam_g' g, made positive definite block
                 by block (a stage's variables form a block): H_k = V diag(max(l_i, d)) V'
                 for the eigenvalues l_i and vectors V of the block, d = 'min_eig'.
@@ -192,9 +192,10 @@ class RTISolver(NLPSolver):
         self._perm = None if perm is None or np.array_equal(perm, np.arange(nlp.ng)) else perm
         self.functions = {}
         self._allocate()
+        self._quadratic = _is_quadratic(nlp.f, nlp.w)
         kind = first.get("hessian", "auto")
         if kind == "auto":
-            kind = "gauss_newton" if _is_quadratic(nlp.f, nlp.w) else "exact"
+            kind = "gauss_newton" if self._quadratic else "exact"
         self.hessian = kind
         self.min_eig = float(first.get("min_eig", 1e-6))
         self._build(qp, first.get("qp_options", {}), compiled, verbose)
@@ -210,7 +211,6 @@ class RTISolver(NLPSolver):
         self.compiled = compiled
         self.library = None
         self._pending: SolveResult | None = None
-        self._totals = {}
         self._reset_monitor()
         self._prepare_time = None
         self.build_time = time.perf_counter() - start
@@ -226,12 +226,11 @@ class RTISolver(NLPSolver):
         lbg, ubg = ca.SX.sym("lbg", ng), ca.SX.sym("ubg", ng)
         grad = ca.gradient(nlp.f, w)
         J = ca.jacobian(g, w)
-        quadratic = _is_quadratic(nlp.f, w)
         if self.hessian == "exact":
             H = ca.hessian(nlp.f + ca.dot(lam_g, g), w)[0]
         else:
             H = ca.hessian(nlp.f, w)[0]
-        self._clip = self.hessian == "exact" or not quadratic
+        self._clip = self.hessian == "exact" or not self._quadratic
         if self._clip:  # dense blocks, the eigenvalues clipped after each evaluation
             blocks = _blocks(nlp, H)
             h_out = ca.vertcat(*[ca.vec(ca.densify(H[b, b])) for b in blocks])
