@@ -88,6 +88,22 @@ def test_condensed_qp_steps_like_the_sparse_qp():
     assert np.max(np.abs(controls[0] - controls[1])) < 1e-6
 
 
+def test_collocation_with_the_condensed_qp_reaches_ipopt():
+    """Legendre collocation on P3: the collocation states are eliminated with the node
+    states; 10 steps per sample give the controls of Ipopt on the same NLP over 10 closed-loop
+    steps (measured max difference 6e-15), no step falls back."""
+    ocp = get_problem("car_circle")
+    controls = []
+    for spec in ("ipopt", "rti:iterations=10,qp='condensed'"):
+        ctrl = MPC(ocp, "collocation", N=20, dt=0.05, solver=spec)
+        plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+        plant.reset(ocp.meta["x0"])
+        tr = closed_loop(ctrl, plant, steps=10)
+        assert tr.success.all() and not tr.fallback.any()
+        controls.append(tr.u)
+    assert np.max(np.abs(controls[0] - controls[1])) < 1e-8
+
+
 def test_split_step_tracks_like_the_fused_one_and_reports_its_latency():
     """prepare(t) linearises at the shifted plan with its predicted state, feedback(x) only
     writes the measured x0 into the QP: on P3 (RK4 plant with 10 substeps) its controls
