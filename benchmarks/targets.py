@@ -16,7 +16,8 @@ machine load (os.getloadavg) is reported before and after.
   8  first (cold) MPC step on P3: its Ipopt iterations / a default cold Ipopt solve's (== 1)
 
 and of issue 11 (the real-time iteration, solver='rti', compiled, against the hand-written
-Ipopt loop and the converged nmpc Ipopt MPC, all three interleaved):
+Ipopt loop and the converged nmpc Ipopt MPC, with RTI on the condensed QP beside it, all
+interleaved):
 
   9  RTI on P2 per step / hand-written Ipopt per step (<= 0.05, moonshot 0.035), the
      closed-loop cost within 2 % of the converged Ipopt MPC's, the setpoint reached
@@ -130,7 +131,8 @@ def compare_loops(name: str, solver: str, repeat: int) -> dict:
 
 
 def compare_rti(name: str, repeat: int) -> dict:
-    """RTI (compiled) against the hand-written Ipopt loop and nmpc's converged Ipopt MPC."""
+    """RTI (compiled; HPIPM, and the condensed QP with daqp) against the hand-written Ipopt
+    loop and nmpc's converged Ipopt MPC."""
     from nmpc.mpc import MPC
     from nmpc.ocp.library import get_problem
 
@@ -139,23 +141,28 @@ def compare_rti(name: str, repeat: int) -> dict:
     start = time.perf_counter()
     rti = MPC(ocp, "multiple_shooting", N=N, dt=dt, solver="rti", compiled=True)
     build = time.perf_counter() - start
+    condensed = MPC(
+        ocp, "multiple_shooting", N=N, dt=dt, solver="rti:qp='condensed'", compiled=True
+    )
     ipopt = MPC(ocp, "multiple_shooting", N=N, dt=dt)
     base = baseline.BaselineMPC(baseline.tracking_problem(name), N, dt, solver="ipopt")
-    ours, theirs, converged = [], [], []
+    ours, theirs, converged, dense = [], [], [], []
     for _ in range(repeat):
         ours.append(_nmpc_loop(rti, ocp, name))
         theirs.append(_baseline_loop(base, name))
         converged.append(_nmpc_loop(ipopt, ocp, name))
-    a, b, c = _summary(ours), _summary(theirs), _summary(converged)
-    feedback = np.min([r["feedback"] for r in ours], axis=0)
-    a.update(
-        build_time=build,
-        feedback_median=float(np.nanmedian(feedback)),
-        feedback_p95=float(np.nanpercentile(feedback, 95)),
-        fallback=ours[0]["fallback"],
-    )
+        dense.append(_nmpc_loop(condensed, ocp, name))
+    a, b, c, d = _summary(ours), _summary(theirs), _summary(converged), _summary(dense)
+    for summary, runs in ((a, ours), (d, dense)):
+        feedback = np.min([r["feedback"] for r in runs], axis=0)
+        summary.update(
+            feedback_median=float(np.nanmedian(feedback)),
+            feedback_p95=float(np.nanpercentile(feedback, 95)),
+            fallback=runs[0]["fallback"],
+        )
+    a["build_time"] = build
     x = ours[0]["x_final"]
-    out = {"nmpc": a, "baseline": b, "ipopt": c}
+    out = {"nmpc": a, "baseline": b, "ipopt": c, "condensed": d}
     out["ratio"] = a["step_median"] / b["step_median"]
     out["feedback_ratio"] = a["feedback_median"] / b["step_median"]
     out["cost_gap"] = (a["cost"] - c["cost"]) / abs(c["cost"])
@@ -461,6 +468,7 @@ def rti_step_rows(r: dict) -> list[str]:
     ]
     for label, side in (
         ("nmpc rti, compiled=True", "nmpc"),
+        ("nmpc rti:qp='condensed', compiled=True", "condensed"),
         ("nmpc default (Ipopt)", "ipopt"),
         ("hand-written CasADi nlpsol + Ipopt", "baseline"),
     ):
