@@ -19,7 +19,7 @@ from .plant import Plant
 from .trace import TRACE_FORMATS, Trace
 
 _STATS = ("solve_time", "step_time", "iterations", "success", "fallback", "status", "cost")
-_STATS += ("capped", "recovery", "deadline_missed")
+_STATS += ("capped", "recovery", "deadline_missed", "feedback_time")
 
 
 def closed_loop(
@@ -178,7 +178,8 @@ class _Run:
                     x, t = plant.state, t + dt
                 row = (info.solve_time, elapsed, info.iterations, info.success, info.fallback)
                 row += (info.status, info.cost, info.capped, info.mode == "recovery")
-                for key, val in zip(_STATS, (*row, info.deadline_missed), strict=True):
+                row += (info.deadline_missed, info.extra.get("feedback_time", np.nan))
+                for key, val in zip(_STATS, row, strict=True):
                     self.stats[key].append(val)
                 if info.plan is not None:
                     self.infos.append(info)
@@ -219,6 +220,7 @@ class _Run:
             plan_t=np.array(plan_ts) if len(plans) == done > 0 else None,
             solve_time=np.array(self.stats["solve_time"], dtype=float),
             step_time=np.array(self.stats["step_time"], dtype=float),
+            feedback_time=np.array(self.stats["feedback_time"], dtype=float),
             iterations=np.array(self.stats["iterations"], dtype=int),
             success=np.array(self.stats["success"], dtype=bool),
             fallback=np.array(self.stats["fallback"], dtype=bool),

@@ -246,6 +246,10 @@ class MPC(Controller):
         self._ref_times = self.T * nlp.reference_taus
         self._x_shape = (self.nx,)
         self._signals = self.prob.signals
+        # the state the last plan predicts one interval on (x(t) before it is measured)
+        S = nlp.shift_w[self._x0_slot] if self._x0_slot is not None else None
+        self._predict = None if S is None else S.toarray() * nlp.x_scale[:, None]
+        self._split = hasattr(self.solver, "linearize")
 
     def reset(self) -> None:
         self._accepted = None  # the SolveResult of the current plan
@@ -256,6 +260,7 @@ class MPC(Controller):
         if self._twin is not None:
             self._twin.reset()
         self.last = StepInfo()
+        self._prepared: tuple | None = None  # (t, params, whether the solver linearised)
 
     # -- the step ------------------------------------------------------------------------
     def parameters(self, x: np.ndarray, t: float, params: dict | None = None) -> np.ndarray:
@@ -280,8 +285,42 @@ class MPC(Controller):
                 return x
         return finite_vector(x, "measured state", self.nx)
 
+    def prepare(self, t: float, params: dict | None = None) -> None:
+        """The preparation phase of the step at time 't', before its state is measured.
+
+        With a solver that splits its solve (rti), the last plan shifted by one interval is
+        linearised, its predicted state x(t) standing in for the measurement; for other
+        solvers (and before the first plan) the step is only announced. 'feedback(x)' then
+        completes it, as does 'step(x, t)' with the same 't' and 'params'.
+        """
+        t = float(t)
+        ready = self._split and self._accepted is not None and self.warm_start
+        ready = ready and self._since_plan == 0 and self._predict is not None
+        if ready:
+            b = self._b
+            self.parameters(self._predict @ b["x"], t, params)
+            self._shift.run()
+            self.solver.linearize("warm")
+        self._prepared = (t, params, ready)
+
+    def feedback(self, x: np.ndarray) -> np.ndarray:
+        """The feedback phase: the step 'prepare(t)' announced, from the measured 'x'."""
+        if self._prepared is None:
+            raise RuntimeError("feedback(x) needs prepare(t) first")
+        t, params, ready = self._prepared
+        self._prepared = None
+        if not ready:
+            return self.step(x, t, params)
+        x = self._measured(x)
+        self._p[self._slices["x0"]] = x
+        return self._finish(self.solver.feedback("warm"), x, self._p)
+
     def step(self, x: np.ndarray, t: float = 0.0, params: dict | None = None) -> np.ndarray:
         """Solve from the measured state 'x' at time 't'; return the first control."""
+        if self._prepared is not None:
+            if self._prepared[0] == t and self._prepared[1] is params:
+                return self.feedback(x)
+            self._prepared = None
         x = self._measured(x)
         if type(t) is not float or not math.isfinite(t):
             t = real(t, "t")
@@ -307,8 +346,13 @@ class MPC(Controller):
                 b["x0"][self._x0_slot] = x * self._x0_scale
             b["lam_x0"][:] = b["lam_g0"][:] = 0.0
             variant = "cold"
-        res = self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant)
-        info = StepInfo(res.success, False, "", "", 0, res.solve_time, math.nan, None, None, res)
+        return self._finish(self.solver.solve(p, b["x0"], b["lam_x0"], b["lam_g0"], variant), x, p)
+
+    def _finish(self, res, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The control of a solve (its iterate's, or the fallback's) and the step's record."""
+        info = StepInfo(
+            res.success, res.fallback, "", "", 0, res.solve_time, math.nan, None, res.timings, res
+        )
         info.deadline_missed = res.solve_time > self.dt
         if res.success:
             # the solution stays in the solver's buffers; res copies it before the next solve
