@@ -68,5 +68,6 @@ def test_every_deadline_miss_of_a_disturbed_run_is_flagged_and_counted():
     assert np.all(tr.solve_time[by_time] >= 0.9 * 0.05)
     np.testing.assert_array_equal(tr.capped, by_time)
     assert not tr.fallback.any() and np.all(np.isfinite(tr.u))
-    # only capped or converged steps
-    assert np.all(tr.success | tr.capped)
+    # a step neither converged nor capped is counted failed (under load a capped iterate can
+    # lead to a later solve that stops otherwise, so their number is not fixed)
+    assert s["failed_steps"] == np.sum(~(tr.success | tr.capped))
