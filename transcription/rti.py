@@ -131,15 +131,9 @@ class RTI(Solver):
         status = str(stats.get("return_status", ""))
         return ("success" if stats.get("success") else "error"), status
 
-    def prepare(
-        self,
-        nlp: NLP,
-        *,
-        compiled: bool = False,
-        verbose: bool = False,
-        variants: dict[str, dict] | None = None,
-    ) -> RTISolver:
-        return RTISolver(self, nlp, compiled=compiled, verbose=verbose, variants=variants)
+    @classmethod
+    def prepared_class(cls) -> type[RTISolver]:
+        return RTISolver
 
 
 def _is_quadratic(f: ca.SX, w: ca.SX) -> bool:

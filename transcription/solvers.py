@@ -436,10 +436,18 @@ class Solver(ABC):
         variants: dict[str, dict] | None = None,
     ) -> NLPSolver:
         """This solver built on 'nlp': one CasADi instance per distinct option set of
-        'variants' (name -> options added to the solver's; default one, 'cold')."""
+        'variants' (name -> options added to the solver's; default one, 'cold'), as the
+        'prepared_class' (NLPSolver unless the solver brings its own)."""
+        return self.prepared_class()(
+            self, nlp, compiled=compiled, verbose=verbose, variants=variants
+        )
+
+    @classmethod
+    def prepared_class(cls) -> type[NLPSolver]:
+        """The class of the prepared solver ('prepare')."""
         from .nlpsolver import NLPSolver
 
-        return NLPSolver(self, nlp, compiled=compiled, verbose=verbose, variants=variants)
+        return NLPSolver
 
 
 def unified_outcome(stats: dict) -> str:
