@@ -69,8 +69,12 @@ def diagnose(nlp: NLP, w: np.ndarray, p: np.ndarray) -> str | None:
 
 
 def explain(sol, w0: np.ndarray) -> None:
-    """Set ``sol.diagnosis`` to the diagnosis where it applies: a start point w0 at which the
-    NLP is not finite, or a solve that ended on invalid numbers or an evaluation error."""
+    """Set 'sol.diagnosis' to the diagnosis where it applies: a start point w0 at which the
+    NLP is not finite, or a solve that ended on invalid numbers or an evaluation error. A
+    successful solve needs none (no solver converges from a start where the NLP is not
+    finite), so it costs nothing there."""
+    if sol.success:
+        return
     nlp, p = sol.nlp, sol.p
     w0 = np.clip(w0, nlp.lbw, nlp.ubw)
     start = diagnose_start(nlp, w0, p)
@@ -99,7 +103,11 @@ def diagnose_start(nlp: NLP, w0: np.ndarray, p: np.ndarray) -> str | None:
 
 
 def _values(nlp: NLP) -> ca.Function:
-    return ca.Function("fg", [nlp.w, nlp.p], [nlp.f, nlp.g])
+    """f(w, p) and g(w, p) as one Function, built once per NLP."""
+    fn = nlp.__dict__.get("_diagnose_values")
+    if fn is None:
+        fn = nlp.__dict__["_diagnose_values"] = ca.Function("fg", [nlp.w, nlp.p], [nlp.f, nlp.g])
+    return fn
 
 
 def _nlp_level(nlp: NLP, w: np.ndarray, p: np.ndarray) -> str | None:

@@ -102,9 +102,11 @@ class Solution:
         build_time: float,
         solver: str = "ipopt",
         evaluated: dict | None = None,
+        method: str | None = None,
     ) -> Solution:
         """The Solution of a solve; 'evaluated' holds the trajectories and the violation
-        already computed ('solution_function' on the solver's buffers), else they are."""
+        already computed ('solution_function' on the solver's buffers), else they are;
+        'method' names the transcription (default: its repr)."""
         pr = nlp.prob
         viol = None
         if evaluated is not None and np.all(np.isfinite(res.w)):
@@ -122,7 +124,7 @@ class Solution:
             tf, xf, uf = t, x, np.full((pr.nu, n), np.nan)
         T = float(t.ravel()[-1] - t.ravel()[0])
         return cls(
-            method=repr(nlp.method),
+            method=repr(nlp.method) if method is None else method,
             t=t.ravel(),
             x=x.T,
             u=u.T,

@@ -68,6 +68,8 @@ class OCPSolver:
         compiled = flag(compiled, "compiled")
         self.solver = spec.prepare(self.nlp, compiled=compiled, verbose=verbose)
         self._evaluate = BufferedFunction(solution_function(self.nlp), self.solver.buffers)
+        self._names = {"method": repr(self.method), "solver": repr(spec)}
+        self._declared: tuple | None = None  # (x0, t0) and the declared guess's w0
         self.build_time = time.perf_counter() - start
 
     def parameters(self, x0=None, params: dict | None = None, t0: float | None = None):
@@ -91,12 +93,18 @@ class OCPSolver:
         check_solve_arguments(x0, params, t0, guess, guess_in)
         p = self.parameters(x0, params, t0)
         x0_num = None if x0 is None else np.asarray(x0, float).ravel()
-        w0 = initial_guess(self.nlp, x0_num, guess, guess_in, t0)
+        if guess is None:  # the declared guess: the same for the same x0 and t0
+            key = (None if x0_num is None else x0_num.tobytes(), t0)
+            if self._declared is None or self._declared[0] != key:
+                self._declared = (key, initial_guess(self.nlp, x0_num, None, guess_in, t0))
+            w0 = self._declared[1]
+        else:
+            w0 = initial_guess(self.nlp, x0_num, guess, guess_in, t0)
         with interruptible():
             res = self.solver.solve(p, w0)
         self._evaluate.run()  # trajectories and violation from the solver's buffers
         sol = Solution.from_result(
-            self.nlp, res, p, self.build_time, repr(self.solver.solver), self._evaluate.outputs
+            self.nlp, res, p, self.build_time, evaluated=self._evaluate.outputs, **self._names
         )
         explain(sol, w0)
         return sol
