@@ -71,7 +71,7 @@ def _nmpc_loop(ctrl, ocp, name: str) -> dict:
         "cost": _loop_cost(ocp, tr),
         "failed": int((~tr.success).sum()),
         "feedback": tr.feedback_time,
-        "fallback": int(tr.fallback.sum()),
+        "fallback": sum(status.startswith("fallback") for status in tr.status),
         "x_final": tr.x[-1],
     }
 

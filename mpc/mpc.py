@@ -134,8 +134,10 @@ class MPC(Controller):
                 f"max_time must be a number of seconds, 'period' or None, got {max_time!r}"
             )
         check_limits(max_iter, None if max_time == "period" else max_time)
-        if recovery not in (True, False, "eager"):
+        if isinstance(recovery, str) and recovery != "eager":
             raise ValueError(f"recovery must be True, False or 'eager', got {recovery!r}")
+        if recovery != "eager":
+            recovery = flag(recovery, "recovery")  # 1 and 0 are refused
         recovery_weight = positive(recovery_weight, "recovery_weight")
         compiled = flag(compiled, "compiled")
         if dt is not None:
@@ -149,7 +151,9 @@ class MPC(Controller):
         self.T = float(prob.time.guess if prob.free_final_time else prob.time)
         self.dt = float(self.method.grid[1] - self.method.grid[0]) * self.T
         if max_time == "period":
-            max_time = (1.0 - DEADLINE_MARGIN) * self.dt if spec.wall_time_limit else None
+            cap = (1.0 - DEADLINE_MARGIN) * self.dt
+            spec = spec.with_deadline(cap)
+            max_time = cap if spec.wall_time_limit else None
         self.max_iter, self.max_time = max_iter, max_time
         limits = spec.limit_options(max_iter, max_time)
         self.nlp = self.method.transcribe(prob)
@@ -157,11 +161,7 @@ class MPC(Controller):
         self.terminal = (terminal_cost, terminal_set)
         variants = {"cold": limits}
         if warm_start:
-            top, native = spec.split_options(spec.options)
-            warm = {
-                k: v for k, v in spec.warm_start_options().items() if k not in {**top, **native}
-            }
-            variants["warm"] = {**warm, **limits}
+            variants["warm"] = {**spec.warm_variant(), **limits}
         self.solver = spec.prepare(self.nlp, compiled=compiled, verbose=verbose, variants=variants)
         self.nx, self.nu = prob.nx, prob.nu
         self._prepare_step(self.nlp)
@@ -266,6 +266,7 @@ class MPC(Controller):
     def parameters(self, x: np.ndarray, t: float, params: dict | None = None) -> np.ndarray:
         """The NLP parameter vector for measured state x at time t (the solver's input
         buffer, which the next call overwrites)."""
+        self.solver.settle()  # the last result reads its p from this buffer
         p, sl = self._p, self._slices
         p[sl["t0"]] = t
         p[sl["x0"]] = x
@@ -293,8 +294,11 @@ class MPC(Controller):
         solvers (and before the first plan) the step is only announced. 'feedback(x)' then
         completes it, as does 'step(x, t)' with the same 't' and 'params'.
         """
-        t = float(t)
+        t = real(t, "t")
+        if params is not None and not isinstance(params, dict):
+            raise TypeError(f"params must be a dict of parameter values, got {params!r}")
         ready = self._split and self._accepted is not None and self.warm_start
+        ready = ready and not self._recovering
         ready = ready and self._since_plan == 0 and self._predict is not None
         if ready:
             b = self._b
@@ -312,6 +316,10 @@ class MPC(Controller):
         if not ready:
             return self.step(x, t, params)
         x = self._measured(x)
+        if self._check is not None and (
+            self._recovering or self._check(x, self._p[self._slices["p"]], t) > VIOLATION_TOL
+        ):
+            return self.step(x, t, params)  # recovery, or its end: the whole step
         self._p[self._slices["x0"]] = x
         return self._finish(self.solver.feedback("warm"), x, self._p)
 
@@ -350,9 +358,12 @@ class MPC(Controller):
 
     def _finish(self, res, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The control of a solve (its iterate's, or the fallback's) and the step's record."""
-        info = StepInfo(
-            res.success, res.fallback, "", "", 0, res.solve_time, math.nan, None, res.timings, res
+        # 'fallback' is the last plan's control; a solver's own converged fallback (rti)
+        # is 'extra["converged_fallback"]' and its status says so
+        extra = (
+            res.timings if not res.fallback else {**(res.timings or {}), "converged_fallback": True}
         )
+        info = StepInfo(res.success, False, "", "", 0, res.solve_time, math.nan, None, extra, res)
         info.deadline_missed = res.solve_time > self.dt
         if res.success:
             # the solution stays in the solver's buffers; res copies it before the next solve
@@ -454,7 +465,14 @@ class MPC(Controller):
         """Build the twin at its first use; a solver that cannot take its structure (a
         LayoutError) turns recovery off with a warning, and the step goes on without it."""
         try:
-            self._build_twin()
+            try:
+                self._build_twin()
+            except LayoutError:
+                other = self._twin_args["solver"].unstructured()
+                if other == self._twin_args["solver"]:
+                    raise
+                self._twin_args["solver"] = other
+                self._build_twin()
         except LayoutError as err:
             warnings.warn(f"MPC recovery turned off: {err}", RuntimeWarning, stacklevel=3)
             self._check = None

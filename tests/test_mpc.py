@@ -378,3 +378,16 @@ def test_wall_time_cap_applies_the_iterate_without_stopping_the_loop():
     assert tr.steps == 5 and tr.capped.all() and not tr.fallback.any()
     assert set(tr.status) == {"Maximum_WallTime_Exceeded"}
     assert np.all(np.isfinite(tr.u)) and np.all(np.abs(tr.u) <= 20)
+
+
+def test_a_steps_plan_keeps_its_own_parameters_after_the_next_step():
+    """The plan of a step read after later steps (a lazy result whose p buffer the next
+    step overwrites) still starts at its own time and state."""
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "multiple_shooting", N=10, dt=0.05)
+    x0 = np.array([2.0, 0.0, np.pi / 2, 1.5])
+    ctrl.step(x0, 0.0)
+    first = ctrl.last
+    ctrl.step(x0 + 0.01, 0.05)
+    assert first.plan_t[0] == 0.0
+    np.testing.assert_allclose(first.plan_x[0], x0, atol=1e-12)

@@ -219,6 +219,8 @@ def test_bad_recovery_options():
     ocp = speed_limited_integrator("hard")
     with pytest.raises(ValueError, match="recovery must be"):
         MPC(ocp, "multiple_shooting", N=5, recovery="later")
+    with pytest.raises(TypeError, match="recovery must be True or False"):
+        MPC(ocp, "multiple_shooting", N=5, recovery=1)
     with pytest.raises(ValueError, match="recovery_weight"):
         MPC(ocp, "multiple_shooting", N=5, recovery_weight=-1.0)
     with pytest.raises(ValueError, match="recovery_weight"):
@@ -237,3 +239,29 @@ def test_a_solver_that_cannot_take_the_twin_turns_recovery_off_and_the_loop_runs
     assert not tr.recovery.any() and np.all(np.isfinite(tr.u))
     with pytest.raises(ValueError, match="sqp cannot take"):  # a LayoutError, at once
         MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="sqp:qpsol=hpipm", recovery="eager")
+
+
+def test_rti_recovers_through_prepare_and_feedback():
+    """The speed kick with the real-time iteration (HPIPM, whose stage structure the twin's
+    slacks do not fit: the twin's QP is condensed) driven by prepare(t) / feedback(x): the
+    same 14 full-braking recovery steps as the converged controller (measured), then the
+    hard problem again."""
+    ocp = speed_limited_car()
+    ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti:iterations=2")
+    plant = ModelPlant(ocp)
+    plant.reset(np.array([2.0, 0.0, np.pi / 2, 1.5]))
+    modes, v = [], []
+    for k in range(100):
+        if k == 60:
+            x = plant.state.copy()
+            x[3] = 4.0
+            plant.reset(x, plant.t)
+        ctrl.prepare(plant.t)
+        u = ctrl.feedback(plant.state)
+        modes.append(ctrl.last.mode)
+        v.append(plant.state[3])
+        plant.apply(u, 0.05)
+    recovering = np.array(modes) == "recovery"
+    assert recovering.sum() == 14 and recovering[60:74].all()
+    np.testing.assert_allclose(v[60:75], 4.0 - 0.15 * np.arange(15), atol=1e-6)
+    assert max(v[74:]) <= 2.0 + 1e-6 and modes[-1] == "nominal"

@@ -141,9 +141,9 @@ def test_fallback_keeps_the_cartpole_swing_up_alive():
     plant = ModelPlant(ocp, integrator="rk4", substeps=10)
     plant.reset(np.zeros(4))
     tr = closed_loop(ctrl, plant, steps=100)
-    fell_back = np.flatnonzero(tr.fallback)
-    assert 1 <= fell_back.size <= 3
-    assert all(tr.status[i].startswith("fallback") for i in fell_back)
+    fell_back = [i for i, status in enumerate(tr.status) if status.startswith("fallback")]
+    assert 1 <= len(fell_back) <= 3
+    assert not tr.fallback.any()  # the converged solve's control, not the last plan's
     assert tr.success.all() and tr.steps == 100
     assert np.cos(tr.x[-20:, 1]) == pytest.approx(-1.0, abs=1e-3)  # upright, the last second
     assert np.max(np.abs(tr.x[:, 0])) < 0.4 + 1e-3
@@ -173,3 +173,16 @@ def test_bad_specs_are_named_errors():
     ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti")
     with pytest.raises(RuntimeError, match="prepare"):
         ctrl.feedback(ocp.meta["x0"])
+
+
+def test_the_default_deadline_caps_the_converged_fallback():
+    """MPC's default deadline (0.9 dt) reaches the fallback Ipopt of rti, which has no wall
+    clock of its own; an explicit cap or max_time=None is left alone."""
+    ocp = get_problem("car_circle")
+    ctrl = MPC(ocp, "multiple_shooting", N=10, dt=0.05, solver="rti")
+    assert ctrl.solver.solver.options["fallback_max_time"] == pytest.approx(0.045)
+    assert ctrl.max_time is None  # the QP steps themselves are not capped
+    mine = MPC(ocp, "multiple_shooting", N=10, dt=0.05, solver="rti:fallback_max_time=0.2")
+    assert mine.solver.solver.options["fallback_max_time"] == 0.2
+    free = MPC(ocp, "multiple_shooting", N=10, dt=0.05, solver="rti", max_time=None)
+    assert "fallback_max_time" not in free.solver.solver.options

@@ -134,6 +134,12 @@ class NLPSolver:
         out[self._perm] = v
         return out
 
+    def settle(self) -> None:
+        """Read the last solve's deferred fields now (its buffers are about to change)."""
+        if self._pending is not None:
+            self._pending.settle()
+            self._pending = None
+
     def set_bounds(self, lbw=None, ubw=None) -> None:
         """Replace the variable bounds of every later solve."""
         if lbw is not None:
@@ -152,9 +158,7 @@ class NLPSolver:
         """Solve from 'w0' (and multipliers, zero if None) with parameters 'p'; an
         argument that is the buffer itself ('buffers', lam_g0 in solver order) is left as
         it is, so a caller that writes the buffers in place copies nothing."""
-        if self._pending is not None:
-            self._pending.settle()
-            self._pending = None
+        self.settle()
         b = self.buffers
         if w0 is not b["x0"]:
             b["x0"][:] = w0

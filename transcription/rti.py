@@ -34,6 +34,7 @@ its result says so ('fallback').
 
 from __future__ import annotations
 
+import math
 import time
 from functools import partial
 from typing import ClassVar
@@ -75,7 +76,8 @@ class RTI(Solver):
     'qp_options', 'min_eig' (the eigenvalue floor of the
     exact Hessian, default 1e-6), 'fallback' (a solver spec, default 'ipopt'; '' for none),
     'divergence' (consecutive steps of a growing KKT residual that trigger the fallback,
-    default 3) and 'growth' (the factor the residual must grow by over them, default 10).
+    default 3), 'growth' (the factor the residual must grow by over them, default 10) and
+    'fallback_max_time' (seconds a fallback solve may take; MPC's default deadline sets it).
     """
 
     plugin = "rti"
@@ -88,6 +90,7 @@ class RTI(Solver):
         "fallback": "str",
         "divergence": "int",
         "growth": "float",
+        "fallback_max_time": "float",
     }
 
     @classmethod
@@ -99,8 +102,10 @@ class RTI(Solver):
             raise ValueError(f"rti option 'iterations' must be at least 1, got {value}")
         if key == "divergence" and value < 1:
             raise ValueError(f"rti option 'divergence' must be at least 1, got {value}")
-        if key == "min_eig" and not value > 0:
-            raise ValueError(f"rti option 'min_eig' must be positive, got {value}")
+        if key == "min_eig" and not 0 < value < math.inf:
+            raise ValueError(f"rti option 'min_eig' must be positive and finite, got {value}")
+        if key == "fallback_max_time" and not 0 < value < math.inf:
+            raise ValueError(f"rti option 'fallback_max_time' must be positive, got {value}")
         if key == "growth" and not value > 1:
             raise ValueError(f"rti option 'growth' must be more than 1, got {value}")
         if key == "qp" and value != "condensed" and not ca.has_conic(value):
@@ -134,6 +139,16 @@ class RTI(Solver):
     @classmethod
     def prepared_class(cls) -> type[RTISolver]:
         return RTISolver
+
+    def unstructured(self) -> RTI:
+        """On a QP without the stage structure HPIPM takes: the condensed QP."""
+        return self if self.options.get("qp", "hpipm") != "hpipm" else self.replace(qp="condensed")
+
+    def with_deadline(self, seconds: float) -> RTI:
+        """The converged fallback capped at 'seconds' (unless the options set a cap)."""
+        if not self.options.get("fallback", "ipopt") or "fallback_max_time" in self.options:
+            return self
+        return self.replace(fallback_max_time=float(seconds))
 
 
 def _is_quadratic(f: ca.SX, w: ca.SX) -> bool:
@@ -197,8 +212,13 @@ class RTISolver(NLPSolver):
         self.fallback_solver = None
         if fb:
             spec = get_solver(fb)
+            cap = first.get("fallback_max_time")
+            limits = spec.limit_options(None, cap) if cap and spec.wall_time_limit else {}
             self.fallback_solver = spec.prepare(
-                nlp, compiled=compiled, verbose=verbose, variants={"warm": _warm(spec)}
+                nlp,
+                compiled=compiled,
+                verbose=verbose,
+                variants={"warm": {**spec.warm_variant(), **limits}},
             )
         self.divergence = int(first.get("divergence", 3))
         self.growth = float(first.get("growth", 10.0))
@@ -313,9 +333,7 @@ class RTISolver(NLPSolver):
         """The preparation phase: the QP at the point and multipliers in the buffers
         x0, lam_x0, lam_g0 with the parameters p (whose x0 need not be the measured one)."""
         start = time.perf_counter()
-        if self._pending is not None:
-            self._pending.settle()
-            self._pending = None
+        self.settle()
         if variant == "cold":
             self._reset_monitor()
         self._linearize()
@@ -460,11 +478,6 @@ class RTISolver(NLPSolver):
 
     def function(self, variant: str = "cold") -> ca.Function:
         raise NotImplementedError("rti has no single CasADi nlpsol to export")
-
-
-def _warm(spec: Solver) -> dict:
-    top, native = spec.split_options(spec.options)
-    return {k: v for k, v in spec.warm_start_options().items() if k not in {**top, **native}}
 
 
 def _size_groups(blocks: list[slice]) -> list[tuple[int, int, int]]:

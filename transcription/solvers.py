@@ -386,6 +386,21 @@ class Solver(ABC):
         """Options for a solve that starts from a shifted primal-dual solution (none)."""
         return {}
 
+    def warm_variant(self) -> dict:
+        """The warm-start options the user did not set: what a warm solve adds."""
+        top, native = self.split_options(self.options)
+        return {k: v for k, v in self.warm_start_options().items() if k not in {**top, **native}}
+
+    def unstructured(self) -> Solver:
+        """This solver for a problem whose stage structure 'layout' cannot take (a soft
+        twin's slacks): itself by default."""
+        return self
+
+    def with_deadline(self, seconds: float) -> Solver:
+        """This solver with each solve held to 'seconds' where it cannot be capped by
+        'limit_options' (default: itself; 'rti' caps its converged fallback)."""
+        return self
+
     def limit_options(self, max_iter: int | None, max_time: float | None) -> dict:
         """Options that cap one solve at 'max_iter' iterations and 'max_time' seconds."""
         check_limits(max_iter, max_time)
