@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from nmpc.transcription.interrupt import Interrupted, interruptible
-from nmpc.transcription.outputs import output_path
+from nmpc.transcription.outputs import figure_formats, output_path
 
 from .cells import BASELINE
 
@@ -188,7 +188,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 def _outputs(args: argparse.Namespace) -> tuple[Path | None, Path | None, Path | None]:
     """--out, --plot and --report checked before any cell runs (directories created)."""
     out = None if args.out is None else output_path(args.out, "--out", (".json",))
-    plot = None if args.plot is None else output_path(args.plot, "--plot")
+    plot = None if args.plot is None else output_path(args.plot, "--plot", figure_formats())
     md = None if args.report is None else output_path(args.report, "--report", (".md",))
     return out, plot, md
 
@@ -207,10 +207,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     specs = matrix_from_args(args)
     if args.wide and args.columns:
         raise ValueError("give --wide or --columns, not both")
-    columns = "wide" if args.wide else _split([args.columns], ",") if args.columns else None
+    names = None if args.columns is None else _split([args.columns], ",")
+    if names == []:
+        raise ValueError(f"--columns needs at least one column key, got {args.columns!r}")
+    columns = "wide" if args.wide else names
     report.table_columns(columns)  # a named error for an unknown column, before any cell runs
-    if args.jobs < 1:
-        raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
     try:
         suite.require_executor(args.executor)
     except RuntimeError as err:

@@ -134,6 +134,8 @@ def run_cells(
     require_executor(executor)
     if jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {jobs}")
+    if address is not None and executor == "local":
+        raise ValueError(f"a scheduler address ({address!r}) needs executor 'dask' or 'ray'")
     done = on_result or (lambda result: None)
     if not specs:
         return []

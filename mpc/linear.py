@@ -35,12 +35,17 @@ from nmpc.ocp.validate import bounds, finite_vector, flag, integer, positive, ve
 from .controller import Controller, StepInfo
 
 
-def _matrix(value, shape: tuple[int, int], what: str) -> np.ndarray:
-    """A finite float matrix of the given shape, or a ValueError naming ``what``."""
+def _numeric(value, what: str) -> np.ndarray:
+    """'value' as a float array (at least 2-D), or a TypeError naming 'what'."""
     try:
-        a = np.atleast_2d(np.asarray(value, dtype=float))
+        return np.atleast_2d(np.asarray(value, dtype=float))
     except (TypeError, ValueError) as err:
         raise TypeError(f"{what} must be a numeric matrix, got {type(value).__name__}") from err
+
+
+def _matrix(value, shape: tuple[int, int], what: str) -> np.ndarray:
+    """A finite float matrix of the given shape, or a ValueError naming 'what'."""
+    a = _numeric(value, what)
     if a.shape != shape:
         raise ValueError(f"{what} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -106,11 +111,11 @@ class LinearMPC(Controller):
         dt: float = 1.0,
         soft: bool = False,
     ) -> None:
-        A = np.atleast_2d(np.asarray(A, dtype=float))
+        A = _numeric(A, "A")
         nx = A.shape[0]
         A = _matrix(A, (nx, nx), "A")
-        Bm = np.asarray(B, dtype=float)
-        nu = 1 if Bm.ndim < 2 else Bm.shape[1]
+        Bm = _numeric(B, "B")
+        nu = 1 if np.ndim(B) < 2 else Bm.shape[1]
         B = _matrix(Bm.reshape(nx, nu) if Bm.size == nx * nu else Bm, (nx, nu), "B")
         Q, R = _matrix(Q, (nx, nx), "Q"), _matrix(R, (nu, nu), "R")
         S = np.zeros((nx, nu)) if S is None else _matrix(S, (nx, nu), "S")
@@ -135,7 +140,7 @@ class LinearMPC(Controller):
         self.d = _vector(d, nx, 0.0, "d", finite=True)
         if C is None and D is None:
             C, D = np.zeros((0, nx)), np.zeros((0, nu))
-        nc = np.atleast_2d(np.asarray(C if C is not None else D, dtype=float)).shape[0]
+        nc = _numeric(C if C is not None else D, "C" if C is not None else "D").shape[0]
         self.C = np.zeros((nc, nx)) if C is None else _matrix(C, (nc, nx), "C")
         self.D = np.zeros((nc, nu)) if D is None else _matrix(D, (nc, nu), "D")
         self.c_lb, self.c_ub = bounds(c_lb, c_ub, "c", nc)

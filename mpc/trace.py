@@ -306,8 +306,8 @@ def write_csv(trace: Trace, path: str | Path) -> None:
     columns, blocks, labels = [], [], []
     for name in SAMPLE_FIELDS + STEP_FIELDS:
         value = getattr(trace, name)
-        if value is None:
-            continue
+        if value is None or (name in STEP_FIELDS and len(value) != len(trace.u)):
+            continue  # absent, or not recorded per step (a Trace built by hand): its default
         rows = np.asarray(value, dtype=str if name == "status" else None)
         shape = rows.shape[1:]
         columns.append([name, list(shape)])

@@ -98,11 +98,11 @@ def cmd_solve(args: argparse.Namespace) -> int:
     """Solve one library problem; print the summary (exit 1 if the solver failed)."""
     from .ocp.library import get_problem
     from .transcription import get_method, get_solver, resimulate, solve
-    from .transcription.outputs import output_path
+    from .transcription.outputs import figure_formats, output_path
     from .transcription.solvers import parse_solver_options
 
     if args.plot is not None:
-        output_path(args.plot, "--plot")
+        output_path(args.plot, "--plot", figure_formats())
     if args.out is not None:
         output_path(args.out, "--out", (".npz", ".json"))
     ocp = get_problem(args.problem)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from nmpc.mpc.estimation import block_slices
 from nmpc.mpc.trace import deadline_text
 from nmpc.transcription.interrupt import Interrupted, interruptible
-from nmpc.transcription.outputs import output_path
+from nmpc.transcription.outputs import figure_formats, output_path
 from nmpc.transcription.solvers import parse_solver_options
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ def _check_paths(args: argparse.Namespace) -> None:
     for path, formats, flag in (
         (args.video, VIDEO_FORMATS, "--video"),
         (args.out, TRACE_FORMATS, "--out"),
-        (args.plot, (), "--plot"),
+        (args.plot, figure_formats(), "--plot"),
     ):
         if path is not None:
             output_path(path, flag, formats)

@@ -302,6 +302,23 @@ def test_cli_matrix_and_errors(capsys):
     assert "bryson_denham" in listing and "mujoco:car/circle" in listing
 
 
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["--columns", ""], "--columns needs at least one column key"),
+        (["--columns", ",,"], "--columns needs at least one column key"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "needs executor 'dask' or 'ray'"),
+    ],
+)
+def test_bench_flags_are_refused_before_any_cell_runs(monkeypatch, capsys, argv, words):
+    def ran(*args, **kwargs):
+        raise AssertionError("a cell ran")
+
+    monkeypatch.setattr(suite, "run_cell", ran)
+    assert bench(["--problems", "bryson_denham", "-N", "10", *argv]) == 2
+    assert words in capsys.readouterr().err
+
+
 def test_missing_executor_package_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(RuntimeError, match=r"pip install 'nmpc\[ray\]'"):

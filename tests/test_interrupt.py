@@ -171,7 +171,9 @@ BAD_PATHS = [
     (["sim", "car"], "--out", "file/t.npz", "--out .*'.*file' is a file"),
     (["sim", "car"], "--out", "t.txt", "--out must end in one of"),
     (["sim", "car"], "--video", "file/v.mp4", "--video .*'.*file' is a file"),
-    (["sim", "car"], "--plot", "dir.md", "--plot .*is a directory"),
+    (["sim", "car"], "--plot", "dir.png", "--plot .*is a directory"),
+    (["sim", "car"], "--plot", "p.xyz", "--plot must end in one of .*'.png'"),
+    (["bench", *MATRIX], "--plot", "p.xyz", "--plot must end in one of"),
     (["solve", "bryson_denham"], "--plot", "file/p.png", "--plot .*'.*file' is a file"),
     (["solve", "bryson_denham"], "--out", "s.txt", "--out must end in one of"),
 ]
@@ -181,6 +183,7 @@ BAD_PATHS = [
 def test_bad_output_paths_fail_before_the_run(tmp_path, capsys, no_run, argv, flag, path, message):
     (tmp_path / "file").write_text("in the way")
     (tmp_path / "dir.md").mkdir()
+    (tmp_path / "dir.png").mkdir()
     assert nmpc_main([*argv, flag, str(tmp_path / path)]) == 2  # not Ran: nothing started
     assert re.search(message, capsys.readouterr().err)
 

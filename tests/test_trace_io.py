@@ -104,6 +104,16 @@ def test_trace_round_trips_with_every_field(tmp_path, name, estimator, suffix):
     assert back.tracking_rmse(start=4 * DT) == tr.tracking_rmse(start=4 * DT)
 
 
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_a_hand_built_trace_without_step_records_round_trips(tmp_path, suffix):
+    tr = Trace(t=np.arange(4.0), x=np.arange(8.0).reshape(4, 2), u=np.ones((3, 1)))
+    tr.save(tmp_path / f"t{suffix}")
+    back = Trace.load(tmp_path / f"t{suffix}")
+    np.testing.assert_array_equal(back.x, tr.x)
+    np.testing.assert_array_equal(back.u, tr.u)
+    assert back.solve_time.size == 0 and back.status == []
+
+
 def test_csv_columns_are_named_over_their_values(tmp_path):
     """The LQR trace had 6 names over 12 values: each label now sits over its own column."""
     tr = run("lqr")

@@ -16,6 +16,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 
+def figure_formats() -> tuple[str, ...]:
+    """The suffixes matplotlib can save a figure as ('.png', '.pdf', '.svg', ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple("." + k for k in FigureCanvasBase.get_supported_filetypes())
+
+
 def output_path(path: str | os.PathLike, what: str, suffixes: Sequence[str] = ()) -> Path:
     """'path' as a Path, its parent directories created; 'what' names the argument in the
     errors ('--out', 'path'); 'suffixes' (lower case, with the dot) are the formats allowed."""
