@@ -137,7 +137,9 @@ def test_fallback_keeps_the_cartpole_swing_up_alive():
     that step falls back to Ipopt, and RTI takes over from its solution (measured: 1 of 100
     steps fell back, step 1; upright from step 30)."""
     ocp = get_problem("cartpole_mpc", track=0.4, soft_track=False)
-    ctrl = MPC(ocp, "multiple_shooting", N=40, dt=0.05, solver="rti")
+    # max_time=None: the fallback converges whatever the machine's load (by default it is
+    # capped at 0.9 dt, and a capped iterate changes what follows)
+    ctrl = MPC(ocp, "multiple_shooting", N=40, dt=0.05, solver="rti", max_time=None)
     plant = ModelPlant(ocp, integrator="rk4", substeps=10)
     plant.reset(np.zeros(4))
     tr = closed_loop(ctrl, plant, steps=100)
@@ -158,11 +160,16 @@ def test_bad_specs_are_named_errors():
         ("rti:fallback='rti'", "fallback"),
         ("rti:iteration=2", "iterations"),
         ("rti:growth=1.0", "growth"),
+        ("rti:fallback_max_time=-1", "fallback_max_time"),
     ):
         with pytest.raises(ValueError, match=match):
             MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver=spec)
     with pytest.raises(TypeError, match="iterations"):
         MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti:iterations=1.5")
+    with pytest.raises(ValueError, match="min_eig"):
+        MPC(ocp, "multiple_shooting", N=20, solver="rti", options={"min_eig": float("inf")})
+    with pytest.raises(ValueError, match="hpipm has no option 'fooo'"):  # not a LayoutError
+        MPC(ocp, "multiple_shooting", N=20, solver="rti", options={"qp_options": {"fooo": 1}})
     with pytest.raises(ValueError, match="max_time"):
         MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti", max_time=0.01)
     with pytest.raises(LayoutError, match="multiple shooting"):
@@ -173,6 +180,18 @@ def test_bad_specs_are_named_errors():
     ctrl = MPC(ocp, "multiple_shooting", N=20, dt=0.05, solver="rti")
     with pytest.raises(RuntimeError, match="prepare"):
         ctrl.feedback(ocp.meta["x0"])
+
+
+def test_a_starved_fallback_never_stops_the_loop():
+    """The same swing-up with the fallback capped at 2 ms: most steps fail, recover on the
+    condensed twin or replay the plan, and the loop still runs every step (the condensed
+    QP that daqp refuses to set up is retried, not a crash)."""
+    ocp = get_problem("cartpole_mpc", track=0.4, soft_track=False)
+    ctrl = MPC(ocp, "multiple_shooting", N=40, dt=0.05, solver="rti:fallback_max_time=0.002")
+    plant = ModelPlant(ocp, integrator="rk4", substeps=10)
+    plant.reset(np.zeros(4))
+    tr = closed_loop(ctrl, plant, steps=60)
+    assert tr.steps == 60 and np.all(np.isfinite(tr.u))
 
 
 def test_the_default_deadline_caps_the_converged_fallback():

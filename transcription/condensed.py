@@ -95,7 +95,12 @@ class CondensedQP:
         import daqp
 
         self._model = daqp.Model()
-        self._model.setup(self.Hc, self.gc, rows, self.hi.copy(), self.lo.copy(), self.sense)
+        self._ready = self._setup(self.gc, self.hi.copy(), self.lo.copy())
+
+    def _setup(self, f: np.ndarray, hi: np.ndarray, lo: np.ndarray) -> bool:
+        """daqp's set-up on this QP; False where it refuses it (infeasible bounds, a Hessian
+        that is not positive definite), and the next solve tries again."""
+        return self._model.setup(self.Hc, f, self.A, hi, lo, self.sense)[0] >= 0
 
     def solve(self, q: dict, dw: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray) -> bool:
         """The feedback: dZ from the initial-state rows' bounds, the QP, the step 'dw' and
@@ -106,7 +111,14 @@ class CondensedQP:
         hi, lo = self.hi.copy(), self.lo.copy()
         hi[nU:] -= kz
         lo[nU:] -= kz
-        self._model.update(f=self.gc + self.G @ dZ, bupper=hi, blower=lo)
+        f = self.gc + self.G @ dZ
+        if self._ready:
+            self._model.update(f=f, bupper=hi, blower=lo)
+        else:
+            self._ready = self._setup(f, hi, lo)
+        if not self._ready:
+            dw[:] = np.nan
+            return False
         x, _, flag, info = self._model.solve()
         ok = flag > 0
         if not ok:

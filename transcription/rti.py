@@ -48,7 +48,15 @@ from .condensed import CondensedQP
 from .layout import LayoutError, stage_layout
 from .nlp import NLP
 from .nlpsolver import NLPSolver
-from .solvers import Solver, SolveResult, check_limits, get_solver, register_solver
+from .solvers import (
+    Solver,
+    SolveResult,
+    check_limits,
+    check_option,
+    conic_option_types,
+    get_solver,
+    register_solver,
+)
 
 #: the QP solvers' quiet defaults. HPIPM: its 'speed_abs' mode (measured: P2 steps 0.28 ms
 #: against 0.35 ms in its default mode, the same closed-loop cost; P1 converges to Ipopt's
@@ -110,9 +118,14 @@ class RTI(Solver):
             raise ValueError(f"rti option 'growth' must be more than 1, got {value}")
         if key == "qp" and value != "condensed" and not ca.has_conic(value):
             raise ValueError(f"rti option 'qp': no QP solver {value!r} in CasADi")
-        if key == "qp_options" and self.options.get("qp", "hpipm") == "hpipm":
+        qp = self.options.get("qp", "hpipm")
+        if key == "qp_options" and qp == "hpipm":
             if {"N", "nx", "nu", "ng"} & set(value):
                 raise ValueError("the hpipm stage structure is set from the transcription")
+        if key == "qp_options" and qp != "condensed":
+            types = conic_option_types(qp)
+            for name, v in value.items():
+                check_option(name, v, types, f"the QP solver {qp}")
         if key == "fallback" and value:
             fb = get_solver(value)
             if isinstance(fb, RTI):
