@@ -28,6 +28,13 @@ if TYPE_CHECKING:
     from .solvers import Solver
 
 
+def row_order(layout, ng: int) -> np.ndarray | None:
+    """The solver's order of the constraint rows (a stage layout's permutation), or None
+    where it is the NLP's own."""
+    perm = None if layout is None else layout.perm
+    return None if perm is None or np.array_equal(perm, np.arange(ng)) else perm
+
+
 class NLPSolver:
     """'solver' on 'nlp': 'solve(p, w0, lam_x0, lam_g0, variant)' -> SolveResult.
 
@@ -50,8 +57,7 @@ class NLPSolver:
         self.solver, self.nlp = solver, nlp
         variants = {"cold": {}} if variants is None else variants
         self.layout = solver.layout(nlp)
-        perm = None if self.layout is None else self.layout.perm
-        self._perm = None if perm is None or np.array_equal(perm, np.arange(nlp.ng)) else perm
+        self._perm = row_order(self.layout, nlp.ng)
         g = nlp.g if self._perm is None else nlp.g[self._perm.tolist()]
         self.problem = {"x": nlp.w, "f": nlp.f, "g": g, "p": nlp.p}
         options = {

@@ -47,7 +47,7 @@ from .codegen import compiled_function
 from .condensed import CondensedQP
 from .layout import LayoutError, stage_layout
 from .nlp import NLP
-from .nlpsolver import NLPSolver
+from .nlpsolver import NLPSolver, row_order
 from .solvers import (
     Solver,
     SolveResult,
@@ -210,8 +210,7 @@ class RTISolver(NLPSolver):
                 f"collocation); {nlp.method!r} on {nlp.prob.name!r} is MX"
             )
         self.layout = stage_layout(nlp, "rti with hpipm") if qp == "hpipm" else None
-        perm = None if self.layout is None else self.layout.perm
-        self._perm = None if perm is None or np.array_equal(perm, np.arange(nlp.ng)) else perm
+        self._perm = row_order(self.layout, nlp.ng)
         self.functions = {}
         self._allocate()
         self._quadratic = _is_quadratic(nlp.f, nlp.w)
