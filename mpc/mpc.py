@@ -410,8 +410,7 @@ class MPC(Controller):
 
     def _shifted_plan(self, x: np.ndarray) -> np.ndarray:
         """The current plan's primal point shifted by one interval, x_0 the measured state."""
-        w = self._warm[0] if self._warm is not None else self._accepted.w
-        out = self.nlp.shift_w @ w
+        out = self.nlp.shift_w @ self._plan_w()
         if self._x0_slot is not None:
             out[self._x0_slot] = x * self._x0_scale
         return out
