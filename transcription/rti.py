@@ -57,20 +57,16 @@ from .solvers import (
     get_solver,
     register_solver,
 )
+from .sqp import QP_DEFAULTS as SQP_QP_DEFAULTS
 
-#: the QP solvers' quiet defaults. HPIPM: its 'speed_abs' mode (measured: P2 steps 0.28 ms
-#: against 0.35 ms in its default mode, the same closed-loop cost; P1 converges to Ipopt's
-#: cost to 1e-10), residual tolerances 1e-6 (at 1e-10 it stops at its iteration limit on P1)
-_QP_DEFAULTS = {
-    "hpipm": {
-        "hpipm": {
-            "mode": "speed_abs",
-            **{f"res_{r}_max": 1e-6 for r in "gbdm"},
-        }
-    },
+#: the QP solvers' quiet defaults: the SQP method's, and for the real-time iteration HPIPM's
+#: 'speed_abs' mode (measured: P2 steps 0.28 ms against 0.35 ms in its default mode, the same
+#: closed-loop cost; P1 converges to Ipopt's cost to 1e-10) with residual tolerances 1e-6 (at
+#: 1e-10 it stops at its iteration limit on P1), and qpOASES quiet
+QP_DEFAULTS = {
+    **SQP_QP_DEFAULTS,
+    "hpipm": {"hpipm": {"mode": "speed_abs", **{f"res_{r}_max": 1e-6 for r in "gbdm"}}},
     "qpoases": {"printLevel": "none"},
-    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
-    "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
 }
 HESSIANS = ("auto", "gauss_newton", "exact")
 
@@ -288,7 +284,7 @@ class RTISolver(NLPSolver):
             q = {k: np.zeros(n) for k, n in {**sizes, "lbx": nw, "ubx": nw}.items()}
             self.functions = {"linearize": lin}
         else:
-            opts = {**_QP_DEFAULTS.get(qp, {}), **qp_options, "error_on_fail": False}
+            opts = {**QP_DEFAULTS.get(qp, {}), **qp_options, "error_on_fail": False}
             opts["print_time"] = False
             if verbose:
                 opts.pop("printLevel", None)

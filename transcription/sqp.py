@@ -14,7 +14,7 @@ from .layout import StageLayout, stage_layout
 from .solvers import Solver, check_option, conic_option_types, register_solver, unified_outcome
 
 #: the QP solvers' own quiet and accuracy defaults
-_QP_DEFAULTS = {
+QP_DEFAULTS = {
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
     # HPIPM's default residual tolerances stall the SQP line search (P2); tight ones do not
@@ -30,7 +30,7 @@ class SQP(Solver):
     """CasADi's SQP method with a QP solver of the wheel: qrqp (default), hpipm or osqp."""
 
     plugin = "sqpmethod"
-    probe = {"qpsol": "qrqp", "print_header": False, "qpsol_options": _QP_DEFAULTS["qrqp"]}
+    probe = {"qpsol": "qrqp", "print_header": False, "qpsol_options": QP_DEFAULTS["qrqp"]}
 
     @property
     def qpsol(self) -> str:
@@ -49,7 +49,7 @@ class SQP(Solver):
 
     def quiet_options(self, verbose: bool) -> dict:
         quiet = not verbose
-        qp = {**_QP_DEFAULTS.get(self.qpsol, {}), "error_on_fail": False}
+        qp = {**QP_DEFAULTS.get(self.qpsol, {}), "error_on_fail": False}
         return {
             "print_time": False,
             "print_header": verbose,
