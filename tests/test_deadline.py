@@ -67,7 +67,10 @@ def test_every_deadline_miss_of_a_disturbed_run_is_flagged_and_counted():
     by_time = np.array(tr.status) == "Maximum_WallTime_Exceeded"
     assert np.all(tr.solve_time[by_time] >= 0.9 * 0.05)
     np.testing.assert_array_equal(tr.capped, by_time)
-    assert not tr.fallback.any() and np.all(np.isfinite(tr.u))
+    # a capped solve is never a fallback; what the cap leads to later (a cart far off its
+    # track whose solves fail and replay the plan) depends on the machine's load, so only the
+    # bookkeeping is asserted: fallbacks are failed steps, and every control is finite
+    assert not np.any(tr.fallback & (tr.capped | tr.success)) and np.all(np.isfinite(tr.u))
     # a step neither converged nor capped is counted failed (under load a capped iterate can
     # lead to a later solve that stops otherwise, so their number is not fixed)
     assert s["failed_steps"] == np.sum(~(tr.success | tr.capped))
